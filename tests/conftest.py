@@ -1,0 +1,33 @@
+"""Shared test fixtures.
+
+Real third-party files live in ``../shared/fixtures`` (relative to the repository root) and are used in
+place, never copied.  Tests that need them skip with a clear reason when that folder is absent.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED_FIXTURES = (REPO_ROOT / ".." / "shared" / "fixtures").resolve()
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session")
+def shared_fixtures() -> Path:
+    """Path of the real fixture folder; skips the test when it is absent."""
+    if not SHARED_FIXTURES.is_dir():
+        pytest.skip(f"real fixtures not found at {SHARED_FIXTURES} (../shared/fixtures next to the repo)")
+    return SHARED_FIXTURES
+
+
+def fixture_path(*parts: str) -> Path:
+    """A file under ../shared/fixtures, skipping the calling test when it does not exist."""
+    p = SHARED_FIXTURES.joinpath(*parts)
+    if not p.exists():
+        pytest.skip(f"real fixture {p} not available")
+    return p

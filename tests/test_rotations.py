@@ -1,0 +1,110 @@
+"""The rotation module against scipy (numpy inputs) and for numpy/torch agreement."""
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation, Slerp
+
+from interprior.geometry import rotations as R
+
+rng = np.random.default_rng(0)
+SR = Rotation.random(200, random_state=1)
+Q = R.xyzw_to_wxyz(SR.as_quat())  # wxyz
+
+
+def test_order_round_trip():
+    np.testing.assert_allclose(R.wxyz_to_xyzw(R.xyzw_to_wxyz(SR.as_quat())), SR.as_quat())
+
+
+def test_matrix_conversions():
+    np.testing.assert_allclose(R.quat_to_matrix(Q), SR.as_matrix(), atol=1e-12)
+    q = R.matrix_to_quat(SR.as_matrix())
+    np.testing.assert_allclose(R.quat_standardize(Q), q, atol=1e-12)
+
+
+def test_axis_angle_conversions():
+    aa = SR.as_rotvec()
+    np.testing.assert_allclose(R.quat_standardize(R.axis_angle_to_quat(aa)), R.quat_standardize(Q), atol=1e-12)
+    np.testing.assert_allclose(R.quat_to_axis_angle(Q), aa, atol=1e-10)
+    np.testing.assert_allclose(R.axis_angle_to_matrix(aa), SR.as_matrix(), atol=1e-12)
+    # zero and tiny rotations are exact
+    np.testing.assert_allclose(R.axis_angle_to_quat(np.zeros(3)), [1, 0, 0, 0])
+    tiny = np.array([1e-9, -2e-9, 3e-9])
+    np.testing.assert_allclose(R.quat_to_axis_angle(R.axis_angle_to_quat(tiny)), tiny, atol=1e-18)
+
+
+def test_mul_and_rotate():
+    S2 = Rotation.random(200, random_state=2)
+    Q2 = R.xyzw_to_wxyz(S2.as_quat())
+    prod = R.quat_mul(Q, Q2)
+    np.testing.assert_allclose(R.quat_standardize(prod), R.quat_standardize(R.xyzw_to_wxyz((SR * S2).as_quat())),
+                               atol=1e-12)
+    v = rng.normal(size=(200, 3))
+    np.testing.assert_allclose(R.quat_rotate(Q, v), SR.apply(v), atol=1e-12)
+    np.testing.assert_allclose(R.quat_rotate_inverse(Q, v), SR.inv().apply(v), atol=1e-12)
+    np.testing.assert_allclose(R.quat_angle_between(Q, Q2), (SR.inv() * S2).magnitude(), atol=1e-9)
+
+
+def test_sixd_round_trip_both_layouts():
+    m = SR.as_matrix()
+    for layout in ("rows", "columns"):
+        np.testing.assert_allclose(R.sixd_to_matrix(R.matrix_to_sixd(m, layout), layout), m, atol=1e-12)
+    np.testing.assert_allclose(R.matrix_to_sixd(m, "rows")[:, :3], m[:, 0, :])
+
+
+def test_euler_intrinsic_xyz():
+    e = R.quat_to_euler(Q, "XYZ")
+    np.testing.assert_allclose(e, SR.as_euler("XYZ"), atol=1e-12)
+    np.testing.assert_allclose(R.quat_standardize(R.euler_to_quat(e, "XYZ")), R.quat_standardize(Q), atol=1e-12)
+
+
+def test_slerp_matches_scipy():
+    key = Rotation.random(2, random_state=3)
+    t = np.linspace(0, 1, 11)
+    ref = Slerp([0, 1], key)(t)
+    q0, q1 = R.xyzw_to_wxyz(key.as_quat())
+    out = R.slerp(np.broadcast_to(q0, (11, 4)), np.broadcast_to(q1, (11, 4)), t)
+    np.testing.assert_allclose(R.quat_standardize(out), R.quat_standardize(R.xyzw_to_wxyz(ref.as_quat())), atol=1e-12)
+
+
+def test_heading():
+    yaw = rng.uniform(-np.pi, np.pi, 50)
+    tilt = Rotation.from_euler("ZYX", np.stack([yaw, rng.uniform(-0.3, 0.3, 50), rng.uniform(-0.3, 0.3, 50)], 1))
+    q = R.xyzw_to_wxyz(tilt.as_quat())
+    np.testing.assert_allclose(R.heading_angle(q), yaw, atol=1e-12)
+    local = R.quat_mul(R.heading_inverse_quat(q), q)
+    np.testing.assert_allclose(R.heading_angle(local), 0.0, atol=1e-12)
+
+
+def test_velocities():
+    fps = 30.0
+    t = np.arange(10) / fps
+    w = np.array([0.0, 0.0, 2.0])  # rad/s about z
+    q = R.axis_angle_to_quat(t[:, None] * w)
+    np.testing.assert_allclose(R.angular_velocity(q, fps), np.broadcast_to(w, (10, 3)), atol=1e-9)
+    p = t[:, None] * np.array([1.0, -2.0, 0.5])
+    np.testing.assert_allclose(R.linear_velocity(p, fps), np.broadcast_to([1.0, -2.0, 0.5], (10, 3)), atol=1e-9)
+
+
+@pytest.mark.parametrize("fn", ["quat_to_matrix", "quat_to_axis_angle", "heading_angle", "tan_norm", "quat_normalize"])
+def test_torch_matches_numpy_quat_input(fn):
+    out_np = getattr(R, fn)(Q)
+    out_t = getattr(R, fn)(torch.from_numpy(Q))
+    assert isinstance(out_t, torch.Tensor)
+    np.testing.assert_allclose(out_t.numpy(), out_np, atol=1e-12)
+
+
+def test_torch_matrix_to_quat_and_mul():
+    m = torch.from_numpy(SR.as_matrix())
+    np.testing.assert_allclose(R.matrix_to_quat(m).numpy(), R.matrix_to_quat(SR.as_matrix()), atol=1e-12)
+    qt = torch.from_numpy(Q).float()
+    assert R.quat_mul(qt, qt).dtype == torch.float32
+    aa = torch.from_numpy(SR.as_rotvec())
+    np.testing.assert_allclose(R.axis_angle_to_quat(aa).numpy(), R.axis_angle_to_quat(SR.as_rotvec()), atol=1e-12)
+    s = R.slerp(torch.from_numpy(Q[:5]), torch.from_numpy(Q[5:10]), torch.full((5,), 0.3, dtype=torch.float64))
+    np.testing.assert_allclose(s.numpy(), R.slerp(Q[:5], Q[5:10], np.full(5, 0.3)), atol=1e-12)
+
+
+def test_bad_shapes_named():
+    with pytest.raises(ValueError, match="quat"):
+        R.quat_to_matrix(np.zeros((3, 3)))
