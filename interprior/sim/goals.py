@@ -1,0 +1,220 @@
+"""Goal conditioning (paper Sec. 3.1, supplementary C): horizons, body-wise masks, masked residual encoding.
+
+* Horizons (C.1): short-horizon offsets K = {1, 2, 4, 16} frames and one long-horizon offset L in [1, 128] that is
+  drawn at episode start, decremented every control step and redrawn when it reaches zero.
+* Masks (C.2): one Bernoulli bit per rigid body and channel: ``human`` (the body's position, rotation and
+  velocities), ``interaction`` (the body's D and C entries, revealed together) and ``object`` (the object's
+  pose and velocities).  Visibility probabilities 0.1 / 0.1 / 0.5.  Masks persist in time: each bit is redrawn
+  with probability ``p_reset`` = 0.01 per step (a first-order Markov chain whose stationary law is the
+  Bernoulli itself) and kept otherwise.
+* Task masks (C.3): snapshot, trajectory, contact and full (the expert's unmasked reference).
+* Masked residual encoding: ``y~ = m * Delta(y_{t+k}, x_t)``; Delta = subtraction for Euclidean terms and the log
+  map for rotations, all expressed in x_t's root-centric heading frame (see :mod:`interprior.sim.observations`).
+
+Goal tensors carry a goal axis ``G = len(K) + 1`` (the short offsets in order, then L).  All kernels are batched
+over ``(N, G, B)`` with no Python loop over environments or bodies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import torch
+
+from interprior.geometry import rotations as R
+from interprior.sim.observations import heading_frame
+from interprior.sim.state import HoiState
+
+SHORT_OFFSETS: tuple[int, ...] = (1, 2, 4, 16)
+MAX_LONG_HORIZON = 128
+#: Features per human body in the residual: dpos 3, drot (log map) 3, dlin_vel 3, dang_vel 3.
+HUMAN_FEATURES = 12
+#: Features of the object: the same four 3-vectors.
+OBJECT_FEATURES = 12
+#: Features per body of the interaction residual: dvec 3, ddist 1, dcontact 1.
+INTERACTION_FEATURES = 5
+TASKS = ("full", "random", "snapshot", "trajectory", "contact")
+
+
+@dataclass(frozen=True)
+class MaskConfig:
+    """Visibility probabilities of supplementary C.2 and the per-step redraw probability."""
+
+    p_human: float = 0.1
+    p_interaction: float = 0.1
+    p_object: float = 0.5
+    p_reset: float = 0.01
+
+
+@dataclass
+class GoalMasks:
+    """Boolean goal masks: human (N, G, B), interaction (N, G, B), object (N, G); True = revealed."""
+
+    human: torch.Tensor
+    interaction: torch.Tensor
+    object: torch.Tensor
+
+    def map(self, fn) -> GoalMasks:
+        return GoalMasks(**{f.name: fn(getattr(self, f.name)) for f in fields(self)})
+
+
+# ------------------------------------------------------------------------------------------ horizons
+def sample_long_horizon(n: int, max_horizon: int = MAX_LONG_HORIZON, generator=None, device=None) -> torch.Tensor:
+    """Uniform integer offsets L in [1, max_horizon] (frames), shape (n,) int64."""
+    return torch.randint(1, max_horizon + 1, (n,), generator=generator, device=device)
+
+
+def step_long_horizon(L: torch.Tensor, max_horizon: int = MAX_LONG_HORIZON, generator=None) -> torch.Tensor:
+    """One control step of the long-horizon counter: L - 1, redrawn uniformly in [1, max_horizon] where it hits 0."""
+    L = L - 1
+    fresh = sample_long_horizon(L.shape[0], max_horizon, generator, L.device)
+    return torch.where(L <= 0, fresh, L)
+
+
+def goal_offsets(L: torch.Tensor, short: tuple[int, ...] = SHORT_OFFSETS) -> torch.Tensor:
+    """Frame offsets (N, G) = [K..., L] for each environment."""
+    k = torch.as_tensor(short, dtype=L.dtype, device=L.device).expand(L.shape[0], len(short))
+    return torch.cat([k, L[:, None]], dim=1)
+
+
+def goal_frame_indices(t: torch.Tensor, offsets: torch.Tensor, seq_len: torch.Tensor) -> torch.Tensor:
+    """Reference frame index of each goal, (N, G): ``t + offset`` clipped to the last frame ``seq_len - 1``."""
+    return torch.minimum(t[:, None] + offsets, (seq_len - 1)[:, None])
+
+
+# ---------------------------------------------------------------------------------------------- masks
+def _bernoulli(shape, p: float, generator, device) -> torch.Tensor:
+    return torch.rand(shape, generator=generator, device=device) < p
+
+
+def sample_masks(n: int, num_goals: int, num_bodies: int, cfg: MaskConfig = MaskConfig(), generator=None,
+                 device=None) -> GoalMasks:
+    """Independent body-wise Bernoulli masks (C.2) for n envs, G goals and B bodies."""
+    return GoalMasks(
+        human=_bernoulli((n, num_goals, num_bodies), cfg.p_human, generator, device),
+        interaction=_bernoulli((n, num_goals, num_bodies), cfg.p_interaction, generator, device),
+        object=_bernoulli((n, num_goals), cfg.p_object, generator, device),
+    )
+
+
+def step_masks(masks: GoalMasks, cfg: MaskConfig = MaskConfig(), generator=None) -> GoalMasks:
+    """Temporal persistence: every bit is redrawn from its Bernoulli with probability ``p_reset``, else kept."""
+    n, g, b = masks.human.shape
+    fresh = sample_masks(n, g, b, cfg, generator, masks.human.device)
+
+    def mix(old, new):
+        redraw = torch.rand(old.shape, generator=generator, device=old.device) < cfg.p_reset
+        return torch.where(redraw, new, old)
+
+    return GoalMasks(mix(masks.human, fresh.human), mix(masks.interaction, fresh.interaction),
+                     mix(masks.object, fresh.object))
+
+
+def reset_masks(masks: GoalMasks, env_ids: torch.Tensor, cfg: MaskConfig = MaskConfig(), generator=None) -> GoalMasks:
+    """Fresh Bernoulli masks for the environments ``env_ids`` (episode reset); the others are kept."""
+    _, g, b = masks.human.shape
+    fresh = sample_masks(len(env_ids), g, b, cfg, generator, masks.human.device)
+    out = masks.map(torch.clone)
+    out.human[env_ids], out.interaction[env_ids], out.object[env_ids] = fresh.human, fresh.interaction, fresh.object
+    return out
+
+
+def task_masks(task: str, base: GoalMasks, contact_bodies: torch.Tensor | None = None) -> GoalMasks:
+    """Masks for an inference task (C.3), built from body-wise sampled ``base`` masks; the last goal is L.
+
+    * ``full``: everything revealed (the expert's full reference).
+    * ``random``: ``base`` unchanged (training, C.2).
+    * ``snapshot``: short-horizon previews fully masked, the long-horizon snapshot keeps ``base``.
+    * ``trajectory``: short-horizon previews keep ``base``; the long-horizon snapshot is retained.
+    * ``contact``: only the snapshot; reveals the contact and SDF entries (interaction) and the human bodies
+      flagged in ``contact_bodies`` (N, B) bool, plus the object pose; short previews masked.
+    """
+    if task not in TASKS:
+        raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+    if task == "random":
+        return base
+    if task == "full":
+        return base.map(torch.ones_like)
+    short = torch.zeros_like(base.object)
+    short[:, :-1] = True  # goal axis: K offsets then L
+    if task == "snapshot":
+        return GoalMasks(base.human & ~short[..., None], base.interaction & ~short[..., None], base.object & ~short)
+    if task == "trajectory":
+        return base
+    if contact_bodies is None:
+        raise ValueError("task 'contact' needs contact_bodies (N, B) bool")
+    long_only = ~short
+    cb = contact_bodies[:, None, :] & long_only[..., None]
+    return GoalMasks(human=cb.clone(), interaction=cb.clone(), object=long_only.clone())
+
+
+# ----------------------------------------------------------------------------------- residual encoding
+def goal_residual(goal: HoiState, current: HoiState) -> dict[str, torch.Tensor]:
+    """Delta(y_{t+k}, x_t) in x_t's heading frame.
+
+    Args:
+      goal: world-frame goal states with leading dims (N, G).
+      current: world-frame current state with leading dim (N,).
+    Returns:
+      human (N, G, B, 12) = [dpos m, drot rad (log map of q_goal q_cur^-1), dlin_vel m/s, dang_vel rad/s];
+      object (N, G, 12) in the same layout; interaction (N, G, B, 5) = [dvec m, ddist m, dcontact].
+    """
+    _, inv_yaw = heading_frame(current.body_pos[..., 0, :], current.body_quat[..., 0, :])
+    iy_b = inv_yaw[:, None, None, :]  # (N, 1, 1, 4) over goals and bodies
+    iy_o = inv_yaw[:, None, :]
+    cb = lambda x: x[:, None]  # noqa: E731  current broadcast over goals
+    drot_b = R.quat_to_axis_angle(R.quat_standardize(R.quat_mul(goal.body_quat, R.quat_conjugate(cb(current.body_quat)))))
+    drot_o = R.quat_to_axis_angle(R.quat_standardize(R.quat_mul(goal.obj_quat, R.quat_conjugate(cb(current.obj_quat)))))
+    human = torch.cat([
+        R.quat_rotate(iy_b, goal.body_pos - cb(current.body_pos)),
+        R.quat_rotate(iy_b, drot_b),
+        R.quat_rotate(iy_b, goal.body_lin_vel - cb(current.body_lin_vel)),
+        R.quat_rotate(iy_b, goal.body_ang_vel - cb(current.body_ang_vel)),
+    ], dim=-1)
+    obj = torch.cat([
+        R.quat_rotate(iy_o, goal.obj_pos - cb(current.obj_pos)),
+        R.quat_rotate(iy_o, drot_o),
+        R.quat_rotate(iy_o, goal.obj_lin_vel - cb(current.obj_lin_vel)),
+        R.quat_rotate(iy_o, goal.obj_ang_vel - cb(current.obj_ang_vel)),
+    ], dim=-1)
+    inter = torch.cat([
+        R.quat_rotate(iy_b, goal.body_obj_vec - cb(current.body_obj_vec)),
+        (goal.body_obj_dist - cb(current.body_obj_dist)).unsqueeze(-1),
+        (goal.contact - cb(current.contact)).unsqueeze(-1),
+    ], dim=-1)
+    return {"human": human, "object": obj, "interaction": inter}
+
+
+def encode_goals(goal: HoiState, current: HoiState, masks: GoalMasks, offsets: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The goal set G_t = {(m * Delta(y_{t+k}, x_t), m)}: the policy's goal input as a dict.
+
+    Keys and shapes: goal_human (N, G, B, 12), goal_object (N, G, 12), goal_interaction (N, G, B, 5), masked
+    (zero where hidden); mask_human (N, G, B), mask_object (N, G), mask_interaction (N, G, B) as float {0, 1};
+    goal_offset (N, G) float, the offset in frames (the long horizon L varies).
+    """
+    d = goal_residual(goal, current)
+    mh, mi, mo = (m.to(d["human"].dtype) for m in (masks.human, masks.interaction, masks.object))
+    return {
+        "goal_human": d["human"] * mh[..., None],
+        "goal_object": d["object"] * mo[..., None],
+        "goal_interaction": d["interaction"] * mi[..., None],
+        "mask_human": mh,
+        "mask_object": mo,
+        "mask_interaction": mi,
+        "goal_offset": offsets.to(d["human"].dtype),
+    }
+
+
+def masked_goal_distance(goal_obs: dict[str, torch.Tensor], goal_index: int = -1) -> torch.Tensor:
+    """L1 norm of the masked residual of one goal (default: the long-horizon L), (N,); 0 when all is hidden."""
+    return (goal_obs["goal_human"][:, goal_index].abs().sum(dim=(-1, -2))
+            + goal_obs["goal_object"][:, goal_index].abs().sum(dim=-1)
+            + goal_obs["goal_interaction"][:, goal_index].abs().sum(dim=(-1, -2)))
+
+
+def flatten_goals(goal_obs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Concatenate a goal dict per goal -> (N, G, F) tokens (residuals, masks, offset), F = 19 B + 14."""
+    n, g = goal_obs["goal_offset"].shape
+    parts = [goal_obs[k].reshape(n, g, -1) for k in ("goal_human", "goal_object", "goal_interaction", "mask_human",
+                                                     "mask_object", "mask_interaction", "goal_offset")]
+    return torch.cat(parts, dim=-1)

@@ -1,0 +1,108 @@
+"""Observation x_t of the paper (Sec. 3.1) as pure, batched torch kernels.
+
+x_t = [human r, theta, r_dot, theta_dot | object r, theta, r_dot, theta_dot | D_t, C_t], every continuous
+quantity expressed in the **root-centric heading frame**: the frame whose origin is the root (body 0) projected
+on the floor (x, y of the root, z = 0) and whose rotation is the yaw of the root (rotation about world +z
+only, :func:`interprior.geometry.rotations.heading_quat`).  Heights therefore stay absolute (metres above the
+floor), the root's planar position is zero and its yaw is removed.
+
+Per body (``B`` = 52 for the SMPL-X humanoid, 39 for the 39-body G1) the observation has one element of each
+human term and of ``D_t`` / ``C_t``; ``D_t`` is the heading-frame vector from the body to the nearest object
+surface point (``B x 3``, as the paper's ``D_t in R^{39x3}`` for G1) plus its signed distance, and ``C_t`` the
+body-object contact flag from MuJoCo contacts (not the floor).
+
+Everything is vectorised over ``(N, B)``: no Python loop over environments or bodies.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from interprior.geometry import rotations as R
+from interprior.sim.state import HoiState
+
+#: Observation keys in the order :func:`flatten_observation` concatenates them, with the per-env shape
+#: (``B`` = number of bodies).
+OBS_LAYOUT: dict[str, tuple[str, ...]] = {
+    "body_pos": ("B", "3"),  # m, heading frame, root xy removed, z absolute
+    "body_rot": ("B", "6"),  # tangent-normal 6D of heading^-1 * q
+    "body_lin_vel": ("B", "3"),  # m/s, heading frame
+    "body_ang_vel": ("B", "3"),  # rad/s, heading frame
+    "obj_pos": ("3",),
+    "obj_rot": ("6",),
+    "obj_lin_vel": ("3",),
+    "obj_ang_vel": ("3",),
+    "body_obj_vec": ("B", "3"),  # m, heading frame, body -> nearest object surface point
+    "body_obj_dist": ("B", "1"),  # m, signed (negative inside the object)
+    "contact": ("B", "1"),  # {0, 1}
+}
+
+
+def heading_frame(root_pos: torch.Tensor, root_quat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Origin (..., 3) [m, world; z = 0] and inverse-yaw quaternion (..., 4) of the root-centric heading frame."""
+    origin = torch.cat([root_pos[..., :2], torch.zeros_like(root_pos[..., 2:])], dim=-1)
+    return origin, R.heading_inverse_quat(root_quat)
+
+
+def to_heading_frame(state: HoiState, origin: torch.Tensor, inv_yaw: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Express a world-frame state in a heading frame given by ``origin (..., 3)`` and ``inv_yaw (..., 4)``.
+
+    Returns positions (m) relative to ``origin`` and rotated by ``inv_yaw``, quaternions ``inv_yaw * q``, and
+    velocities / interaction vectors rotated by ``inv_yaw``.  Keys: body_pos, body_quat, body_lin_vel,
+    body_ang_vel (..., B, ·); obj_pos, obj_quat, obj_lin_vel, obj_ang_vel (..., ·); body_obj_vec (..., B, 3).
+    """
+    ib = inv_yaw.unsqueeze(-2)  # broadcast over bodies
+    ob = origin.unsqueeze(-2)
+    return {
+        "body_pos": R.quat_rotate(ib, state.body_pos - ob),
+        "body_quat": R.quat_mul(ib, state.body_quat),
+        "body_lin_vel": R.quat_rotate(ib, state.body_lin_vel),
+        "body_ang_vel": R.quat_rotate(ib, state.body_ang_vel),
+        "obj_pos": R.quat_rotate(inv_yaw, state.obj_pos - origin),
+        "obj_quat": R.quat_mul(inv_yaw, state.obj_quat),
+        "obj_lin_vel": R.quat_rotate(inv_yaw, state.obj_lin_vel),
+        "obj_ang_vel": R.quat_rotate(inv_yaw, state.obj_ang_vel),
+        "body_obj_vec": R.quat_rotate(ib, state.body_obj_vec),
+    }
+
+
+def compute_observation(state: HoiState) -> dict[str, torch.Tensor]:
+    """The paper's x_t for a batch of states with leading dims ``(...)`` (usually ``(N,)``).
+
+    Args:
+      state: world-frame :class:`HoiState`; body 0 is the root (pelvis).
+    Returns:
+      dict with the keys and per-env shapes of :data:`OBS_LAYOUT` (float tensors, leading dims kept).
+    """
+    origin, inv_yaw = heading_frame(state.body_pos[..., 0, :], state.body_quat[..., 0, :])
+    h = to_heading_frame(state, origin, inv_yaw)
+    return {
+        "body_pos": h["body_pos"],
+        "body_rot": R.tan_norm(h["body_quat"]),
+        "body_lin_vel": h["body_lin_vel"],
+        "body_ang_vel": h["body_ang_vel"],
+        "obj_pos": h["obj_pos"],
+        "obj_rot": R.tan_norm(h["obj_quat"]),
+        "obj_lin_vel": h["obj_lin_vel"],
+        "obj_ang_vel": h["obj_ang_vel"],
+        "body_obj_vec": h["body_obj_vec"],
+        "body_obj_dist": state.body_obj_dist.unsqueeze(-1),
+        "contact": state.contact.unsqueeze(-1),
+    }
+
+
+def observation_size(num_bodies: int) -> int:
+    """Length of the flattened observation for ``num_bodies`` bodies (52 -> 1069, 39 -> 804)."""
+    n = 0
+    for shape in OBS_LAYOUT.values():
+        k = 1
+        for s in shape:
+            k *= num_bodies if s == "B" else int(s)
+        n += k
+    return n
+
+
+def flatten_observation(obs: dict[str, torch.Tensor], batch_dims: int = 1) -> torch.Tensor:
+    """Concatenate an observation dict in :data:`OBS_LAYOUT` order -> ``(..., observation_size(B))``."""
+    lead = next(iter(obs.values())).shape[:batch_dims]
+    return torch.cat([obs[k].reshape(*lead, -1) for k in OBS_LAYOUT], dim=-1)

@@ -1,0 +1,162 @@
+"""Reward kernels (paper Sec. 3.2, 3.4, supplementary D.1, D.3), pure batched torch functions.
+
+* Expert (Stage I): ``r = r_track * r_energy * r_h + r_ter`` where ``r_track`` is InterMimic's product of
+  exponentials (body, object, interaction graph, contact graph; weights from InterMimic's
+  ``omomo_train.yaml: rewardWeights`` as recorded in ``docs/field-notes.md`` §1.2), ``r_energy`` penalises
+  mechanical power, ``r_h`` is the reference-free hand reward of D.1 and ``r_ter = -w_ter * c_ter``.
+* Post-training (Stage III): ``r_PT = r_energy * r_h + r_goal + r_ter`` with the sparse goal reward.
+* Get-up (D.3): ``w_height * sigma(h - h_target) + w_upright * sigma(n . up)`` with clipped linear sigma.
+
+Every function takes tensors with a leading env dim ``(N,)`` and returns ``(N,)`` (or a dict of ``(N,)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from interprior.geometry import rotations as R
+from interprior.sim.state import HoiState
+
+
+@dataclass(frozen=True)
+class TrackingWeights:
+    """Exponent weights of the tracking reward (InterMimic ``rewardWeights``; velocities off by default)."""
+
+    body_pos: float = 30.0  # 1/m^2, mean squared body position error
+    body_rot: float = 2.5  # 1/rad^2, mean squared body rotation angle
+    body_lin_vel: float = 0.0
+    body_ang_vel: float = 0.0
+    obj_pos: float = 5.0  # 1/m^2
+    obj_rot: float = 0.1  # 1/rad^2
+    interaction: float = 5.0  # 1/m^2, mean squared error of body -> object vectors (interaction graph)
+    contact_hand: float = 5.0  # mean |contact - reference| over hand bodies
+    contact_other: float = 5.0  # ... over the other bodies
+    contact_all: float = 3.0  # ... over all bodies
+    energy: float = 2e-5  # 1/W, summed |tau * qdot|
+
+
+def tracking_errors(sim: HoiState, ref: HoiState) -> dict[str, torch.Tensor]:
+    """Per-env tracking errors between simulated and reference states (leading dim N), world frame.
+
+    Returns (N,) tensors: body_pos (mean over bodies of squared distance, m^2), body_rot (mean squared
+    geodesic angle, rad^2), body_lin_vel (m^2/s^2), body_ang_vel (rad^2/s^2), obj_pos (m^2), obj_rot (rad^2),
+    interaction (mean squared body->object vector difference, m^2) and key_body_pos (mean distance, m).
+    """
+    dp = (sim.body_pos - ref.body_pos).norm(dim=-1)
+    return {
+        "body_pos": (dp**2).mean(-1),
+        "key_body_pos": dp.mean(-1),
+        "body_rot": (R.quat_angle_between(sim.body_quat, ref.body_quat) ** 2).mean(-1),
+        "body_lin_vel": ((sim.body_lin_vel - ref.body_lin_vel) ** 2).sum(-1).mean(-1),
+        "body_ang_vel": ((sim.body_ang_vel - ref.body_ang_vel) ** 2).sum(-1).mean(-1),
+        "obj_pos": ((sim.obj_pos - ref.obj_pos) ** 2).sum(-1),
+        "obj_rot": R.quat_angle_between(sim.obj_quat, ref.obj_quat) ** 2,
+        "interaction": ((sim.body_obj_vec - ref.body_obj_vec) ** 2).sum(-1).mean(-1),
+    }
+
+
+def contact_errors(sim_contact: torch.Tensor, ref_labels: torch.Tensor, hand_mask: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Mean |c_sim - c_ref| over bodies whose reference label is known.
+
+    Args:
+      sim_contact: (N, B) {0, 1} simulated body-object contacts.
+      ref_labels: (N, B) reference labels in {-1 no contact, 0 unknown, 1 contact}; 0 is ignored.
+      hand_mask: (B,) bool, the hand bodies.
+    Returns: hand, other, all: (N,) errors in [0, 1] (0 when no body of the group is labelled).
+    """
+    known = (ref_labels != 0).to(sim_contact.dtype)
+    err = (sim_contact - (ref_labels > 0).to(sim_contact.dtype)).abs() * known
+    hm = hand_mask.to(sim_contact.dtype)
+
+    def mean(w):
+        return (err * w).sum(-1) / (known * w).sum(-1).clamp_min(1.0)
+
+    return {"hand": mean(hm), "other": mean(1.0 - hm), "all": mean(torch.ones_like(hm))}
+
+
+def energy_reward(torque: torch.Tensor, joint_vel: torch.Tensor, weight: float = TrackingWeights.energy) -> torch.Tensor:
+    """``exp(-w * sum_j |tau_j * qdot_j|)``: torque (N, J) N m, joint_vel (N, J) rad/s, w in 1/W -> (N,)."""
+    return torch.exp(-weight * (torque * joint_vel).abs().sum(-1))
+
+
+def tracking_reward(sim: HoiState, ref: HoiState, ref_contact_labels: torch.Tensor, hand_mask: torch.Tensor,
+                    w: TrackingWeights = TrackingWeights()) -> dict[str, torch.Tensor]:
+    """InterMimic's ``r_track = r_body * r_obj * r_ig * r_cg``, each a product of exponentials of the errors.
+
+    Args: world-frame ``sim`` / ``ref`` states (N,), reference contact labels (N, B) in {-1, 0, 1}, hand_mask (B,).
+    Returns (N,) tensors: track and its factors body, object, interaction, contact.
+    """
+    e = tracking_errors(sim, ref)
+    c = contact_errors(sim.contact, ref_contact_labels, hand_mask)
+    r_body = torch.exp(-w.body_pos * e["body_pos"] - w.body_rot * e["body_rot"]
+                       - w.body_lin_vel * e["body_lin_vel"] - w.body_ang_vel * e["body_ang_vel"])
+    r_obj = torch.exp(-w.obj_pos * e["obj_pos"] - w.obj_rot * e["obj_rot"])
+    r_ig = torch.exp(-w.interaction * e["interaction"])
+    r_cg = torch.exp(-w.contact_hand * c["hand"] - w.contact_other * c["other"] - w.contact_all * c["all"])
+    return {"track": r_body * r_obj * r_ig * r_cg, "body": r_body, "object": r_obj, "interaction": r_ig,
+            "contact": r_cg}
+
+
+def hand_reward(thumb_vec: torch.Tensor, finger_vec: torch.Tensor, active: torch.Tensor, w_max: float = 5.0,
+                sigma: float = 0.1) -> torch.Tensor:
+    """Reference-free hand reward of supplementary D.1, multiplied over hands -> (N,).
+
+    Args:
+      thumb_vec: (N, H, 3) m, from each hand's thumb tip to its nearest object surface point (world frame).
+      finger_vec: (N, H, S, 3) m, the same for the other fingertips S.
+      active: (N, H) bool, the reference shows an upcoming interaction for that hand.
+      w_max: weight at zero hand-object distance; sigma: m, the weight decays as
+        ``w_h = w_max * exp(-d / sigma)`` with d the thumb-object distance.
+    Bearing vectors point from the surface to the tip, ``u = -vec/|vec|``; ``e_h = 1 - mean_j (1 - u_T.u_j)/2``
+    is 0 when every finger is opposite the thumb (a wrap) and 1 when all are on the thumb's side;
+    ``r_h = exp(-w_h e_h)`` where active, 1 elsewhere.
+    """
+    u_t = -thumb_vec / thumb_vec.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+    u_j = -finger_vec / finger_vec.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+    e_h = 1.0 - ((1.0 - (u_t[..., None, :] * u_j).sum(-1)) / 2.0).mean(-1)
+    w_h = w_max * torch.exp(-thumb_vec.norm(dim=-1) / sigma) * active.to(e_h.dtype)
+    return torch.exp(-w_h * e_h).prod(-1)
+
+
+def termination_penalty(terminated: torch.Tensor, weight: float = 30.0) -> torch.Tensor:
+    """``r_ter = -w_ter * c_ter``: terminated (N,) bool -> (N,)."""
+    return -weight * terminated.to(torch.float32)
+
+
+def expert_reward(r_track: torch.Tensor, r_energy: torch.Tensor, r_hand: torch.Tensor, terminated: torch.Tensor,
+                  w_ter: float = 30.0) -> torch.Tensor:
+    """Stage I: ``r = r_track * r_energy * r_h + r_ter`` (all (N,))."""
+    return r_track * r_energy * r_hand + termination_penalty(terminated, w_ter)
+
+
+def sparse_goal_reward(masked_distance: torch.Tensor, threshold: float, r_succ: float = 1.0) -> torch.Tensor:
+    """Sec. 3.4: ``r_succ`` where the masked L1 goal distance (N,) (see ``goals.masked_goal_distance``) < tau."""
+    return torch.where(masked_distance < threshold, r_succ, 0.0).to(masked_distance.dtype)
+
+
+def post_training_reward(r_energy: torch.Tensor, r_hand: torch.Tensor, r_goal: torch.Tensor, terminated: torch.Tensor,
+                         w_ter: float = 30.0) -> torch.Tensor:
+    """Stage III: ``r_PT = r_energy * r_h + r_goal + r_ter``."""
+    return r_energy * r_hand + r_goal + termination_penalty(terminated, w_ter)
+
+
+def clipped_linear(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
+    """sigma(x) = clip((x - lo) / (hi - lo), 0, 1): 0 at or below lo, 1 at or above hi."""
+    return ((x - lo) / (hi - lo)).clamp(0.0, 1.0)
+
+
+def getup_reward(pelvis_height: torch.Tensor, torso_up: torch.Tensor, h_target: float = 0.7, w_height: float = 0.5,
+                 w_upright: float = 0.5, height_band: float = 0.7) -> torch.Tensor:
+    """Get-up reward of D.3 -> (N,).
+
+    Args:
+      pelvis_height: (N,) m above the floor.  torso_up: (N, 3) unit up axis of the torso, world frame.
+      h_target: m; the height term ``sigma(h - h_target)`` rises linearly from 0 at ``h_target - height_band`` to
+        1 at ``h_target``.  The upright term ``sigma(n . up)`` rises from 0 (torso horizontal or worse) to 1
+        (upright).
+    """
+    up = torso_up[..., 2]  # n_t . (0, 0, 1)
+    return (w_height * clipped_linear(pelvis_height - h_target, -height_band, 0.0)
+            + w_upright * clipped_linear(up, 0.0, 1.0))

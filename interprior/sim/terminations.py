@@ -1,0 +1,65 @@
+"""Early-termination kernels (paper Sec. 3.2, following InterMimic's ``_compute_reset``).
+
+InterMimic ends an episode when (``docs/field-notes.md`` §1.2): the mean key-body position error exceeds
+0.5 m, the object position error exceeds 0.5 m, the interaction-graph ratio exceeds 2, a hand contact the
+reference asks for is missing for more than 10 frames, or the human falls (root height below 0.15 m).  All
+thresholds live in :class:`TerminationConfig`; every kernel is batched over envs ``(N,)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from interprior.sim.state import HoiState
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    fall_height: float = 0.15  # m, root (pelvis) height below which the human has fallen
+    max_body_error: float = 0.5  # m, mean key-body position error
+    max_object_error: float = 0.5  # m, object position error
+    max_interaction_ratio: float = 2.0  # mean |D_sim| / mean |D_ref| while the reference is in contact
+    max_missing_hand_contact: int = 10  # frames a reference hand contact may be missing
+    enabled: tuple[str, ...] = ("fall", "body", "object", "interaction", "hand_contact")
+
+
+def compute_terminations(sim: HoiState, ref: HoiState, ref_contact_labels: torch.Tensor, hand_mask: torch.Tensor,
+                         key_body_mask: torch.Tensor, missing_counter: torch.Tensor,
+                         cfg: TerminationConfig = TerminationConfig()) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    """Evaluate every criterion for a batch.
+
+    Args:
+      sim, ref: world-frame states (N,). ref_contact_labels: (N, B) in {-1, 0, 1}. hand_mask, key_body_mask: (B,)
+      bool. missing_counter: (N,) int, consecutive frames with a reference hand contact missing in simulation.
+    Returns:
+      (dict of (N,) bool: fall, body, object, interaction, hand_contact and ``any`` over the enabled ones;
+       the updated missing_counter (N,) int).
+    """
+    kb = key_body_mask.to(sim.body_pos.dtype)
+    body_err = ((sim.body_pos - ref.body_pos).norm(dim=-1) * kb).sum(-1) / kb.sum().clamp_min(1.0)
+    obj_err = (sim.obj_pos - ref.obj_pos).norm(dim=-1)
+    ref_in_contact = (ref_contact_labels > 0).any(-1)
+    d_sim = sim.body_obj_vec.norm(dim=-1).mean(-1)
+    d_ref = ref.body_obj_vec.norm(dim=-1).mean(-1).clamp_min(1e-3)
+    want = (ref_contact_labels > 0) & hand_mask
+    missing = (want & (sim.contact < 0.5)).any(-1)
+    counter = torch.where(missing, missing_counter + 1, torch.zeros_like(missing_counter))
+    out = {
+        "fall": sim.body_pos[..., 0, 2] < cfg.fall_height,
+        "body": body_err > cfg.max_body_error,
+        "object": obj_err > cfg.max_object_error,
+        "interaction": ref_in_contact & (d_sim / d_ref > cfg.max_interaction_ratio),
+        "hand_contact": counter > cfg.max_missing_hand_contact,
+    }
+    any_ = torch.zeros_like(out["fall"])
+    for name in cfg.enabled:
+        any_ = any_ | out[name]
+    out["any"] = any_
+    return out, counter
+
+
+def fallen(root_height: torch.Tensor, fall_height: float = TerminationConfig.fall_height) -> torch.Tensor:
+    """Reference-free fall test for post-training / get-up: root height (N,) m below ``fall_height``."""
+    return root_height < fall_height
