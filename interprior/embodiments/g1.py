@@ -69,6 +69,7 @@ def build_g1_spec(fixed_links: bool = False, actuators: bool = True):
 
     spec = mujoco.MjSpec()
     spec.modelname = "g1_39" if fixed_links else "g1"
+    spec.compiler.degree = False  # every angle here is in radians (MjSpec's default is degrees)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.timestep = 0.002
     links = {link.name: link for link in C.LINKS}
