@@ -27,7 +27,8 @@ import numpy as np
 from interprior.features.body_surface import BodySurface, segment_min
 from interprior.geometry import rotations as R
 
-DistanceBackend = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+#: ``backend(points (N, 3) object frame m, with_vector: bool) -> (sd (N,), vec (N, 3) | None)``
+DistanceBackend = Callable[..., tuple[np.ndarray, np.ndarray | None]]
 
 
 class MeshBackend:
@@ -35,8 +36,10 @@ class MeshBackend:
 
     ``igl.signed_distance`` with the fast-winding-number sign: |sd| is the exact distance to the nearest
     triangle (taken from the closest point), the sign is negative where the generalised winding number
-    exceeds 1/2 (inside), which stays meaningful for meshes with small holes.  The AABB tree is built once per backend.
+    exceeds 1/2 (inside), which stays meaningful for meshes with small holes.
     """
+
+    kind = "mesh"
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
         self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
@@ -44,10 +47,11 @@ class MeshBackend:
         if self.faces.ndim != 2 or self.faces.shape[1] != 3 or len(self.faces) == 0:
             raise ValueError(f"faces must be (F, 3) with F > 0, got {self.faces.shape}")
 
-    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, points, with_vector: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """``points (N, 3)`` object frame, metres (numpy or torch) -> ``sd (N,)``, ``vec (N, 3)`` float32."""
         import igl
 
-        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        p = np.ascontiguousarray(np.asarray(points), dtype=np.float64).reshape(-1, 3)
         if len(p) == 0:
             return np.zeros(0, np.float32), np.zeros((0, 3), np.float32)
         s, _, closest = igl.signed_distance(p, self.vertices, self.faces,
@@ -60,20 +64,51 @@ class MeshBackend:
         return sd.astype(np.float32), vec.astype(np.float32)
 
 
-def grid_backend(grid) -> DistanceBackend:
-    """Backend over an ``interprior.geometry.sdf.SdfGrid`` (object frame) using ``query_sdf`` on CPU."""
-    import torch
+class GridBackend:
+    """Trilinear lookup in an object's ``interprior.geometry.sdf.SdfGrid`` (object frame) on CPU.
 
-    from interprior.geometry.sdf import query_sdf
+    Accepts strided torch views, so the kernel hands over its (3, N) point layout without a copy.
+    """
 
-    grid = grid.to("cpu")  # once: torch tensors, float16 values
+    kind = "sdf_grid"
 
-    def query(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def __init__(self, grid):
+        self.grid = grid.to("cpu")  # once: torch tensors, float16 values
+
+    def __call__(self, points, with_vector: bool = True):
+        import torch
+
+        from interprior.geometry.sdf import query_sdf
+
+        p = points if isinstance(points, torch.Tensor) else torch.from_numpy(np.asarray(points, np.float32))
         with torch.no_grad():
-            sd, vec = query_sdf(grid, torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32)))
+            if not with_vector:
+                return query_sdf(self.grid, p, return_vector=False).numpy(), None
+            sd, vec = query_sdf(self.grid, p)
         return sd.numpy(), vec.numpy()
 
-    return query
+
+def grid_backend(grid) -> GridBackend:
+    """Backend over an ``SdfGrid`` (object frame)."""
+    return GridBackend(grid)
+
+
+def _points_object_frame_t(surface: BodySurface, body_pos, body_quat, obj_pos, obj_quat):
+    """Torch kernel of :func:`points_in_object_frame`, result in the (3, T, P) layout."""
+    import torch
+
+    r_o = torch.from_numpy(R.quat_to_matrix(np.asarray(obj_quat, np.float32)))  # (T, 3, 3)
+    r_b = torch.from_numpy(R.quat_to_matrix(np.asarray(body_quat, np.float32)))  # (T, B, 3, 3)
+    rel = torch.einsum("tji,tbjk->iktb", r_o, r_b)  # (R_o^T R_b)[i, k] as (3, 3, T, B)
+    d = torch.from_numpy(np.asarray(body_pos, np.float32) - np.asarray(obj_pos, np.float32)[:, None])
+    off = torch.einsum("tji,tbj->itb", r_o, d)  # (3, T, B)
+    bi = torch.from_numpy(surface.body_index.astype(np.int64))
+    pts = torch.from_numpy(surface.points.T.copy())  # (3, P)
+    g = rel.index_select(3, bi)  # (3, 3, T, P)
+    out = off.index_select(2, bi)  # (3, T, P)
+    for k in range(3):
+        out += g[:, k] * pts[k]
+    return out
 
 
 def points_in_object_frame(
@@ -88,28 +123,7 @@ def points_in_object_frame(
     ``body_pos (T, B, 3)`` m, ``body_quat (T, B, 4)`` wxyz world; ``obj_pos (T, 3)`` m, ``obj_quat (T, 4)``
     wxyz world.  One fused transform per (frame, body): ``R_o^T R_b x + R_o^T (p_b - p_o)``.
     """
-    r_o = R.quat_to_matrix(np.asarray(obj_quat, np.float32))  # (T, 3, 3)
-    r_b = R.quat_to_matrix(np.asarray(body_quat, np.float32))  # (T, B, 3, 3)
-    rel = np.einsum("tji,tbjk->tbik", r_o, r_b)  # R_o^T R_b
-    off = np.einsum("tji,tbj->tbi", r_o, np.asarray(body_pos, np.float32) - np.asarray(obj_pos, np.float32)[:, None])
-    counts = surface.counts
-    out = np.empty((rel.shape[0], len(surface.points), 3), np.float32)
-    # loop over bodies (B ~ 30-52), vectorised over frames and samples
-    for b in range(surface.num_bodies):
-        s, e = surface.offsets[b], surface.offsets[b + 1]
-        if counts[b]:
-            out[:, s:e] = np.einsum("tij,pj->tpi", rel[:, b], surface.points[s:e]) + off[:, b, None]
-    return out
-
-
-def reduce_per_body(
-    sd: np.ndarray, vec: np.ndarray, offsets: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-body minimum of per-sample signed distances ``sd (T, P)`` with the vectors ``vec (T, P, 3)`` of
-    the minimising samples: returns ``(sd (T, B), vec (T, B, 3), argmin (T, B) flat sample index)``."""
-    mins, arg = segment_min(sd, offsets)
-    v = np.take_along_axis(vec, arg[..., None], axis=1)
-    return mins, v, arg
+    return _points_object_frame_t(surface, body_pos, body_quat, obj_pos, obj_quat).permute(1, 2, 0).numpy()
 
 
 def body_object_distances(
@@ -119,29 +133,35 @@ def body_object_distances(
     obj_pos: np.ndarray,
     obj_quat: np.ndarray,
     backend: DistanceBackend,
-    chunk_frames: int = 256,
+    chunk_frames: int = 128,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance ``(T, B)`` m and nearest vector ``(T, B, 3)`` m (world) of every body to the object.
 
-    Inputs as in :func:`points_in_object_frame`; ``backend`` maps object-frame points to (sd, vector).
-    Frames are processed in chunks of ``chunk_frames`` to bound memory.
+    Inputs as in :func:`points_in_object_frame`; ``backend(points (N, 3), with_vector)`` maps object-frame
+    points to (sd, vector).  Two passes per chunk of ``chunk_frames`` frames: distances only at every
+    sample, a per-body segment minimum, then the nearest-surface vector only at the B minimising samples.
     """
+    import torch
+
     body_pos = np.asarray(body_pos, np.float32)
     t_total = body_pos.shape[0]
-    if body_pos.shape[1] != surface.num_bodies:
-        raise ValueError(f"body_pos has {body_pos.shape[1]} bodies, surface has {surface.num_bodies}")
-    sd_out = np.empty((t_total, surface.num_bodies), np.float32)
-    vec_out = np.empty((t_total, surface.num_bodies, 3), np.float32)
+    nb = surface.num_bodies
+    if body_pos.ndim != 3 or body_pos.shape[1] != nb:
+        raise ValueError(f"body_pos has shape {body_pos.shape}, the surface has {nb} bodies")
+    sd_out = np.empty((t_total, nb), np.float32)
+    vec_out = np.empty((t_total, nb, 3), np.float32)
+    p_total = len(surface.points)
     for s in range(0, t_total, chunk_frames):
         e = min(s + chunk_frames, t_total)
-        pts = points_in_object_frame(surface, body_pos[s:e], body_quat[s:e], obj_pos[s:e], obj_quat[s:e])
-        sd, vec = backend(pts.reshape(-1, 3))
-        sd = sd.reshape(e - s, -1)
-        vec = vec.reshape(e - s, -1, 3)
-        mins, v, _ = reduce_per_body(sd, vec, surface.offsets)
+        pts = _points_object_frame_t(surface, body_pos[s:e], body_quat[s:e], obj_pos[s:e], obj_quat[s:e])
+        sd, _ = backend(pts.reshape(3, -1).T, with_vector=False)
+        mins, arg = segment_min(np.asarray(sd).reshape(e - s, p_total), surface.offsets)
+        flat = torch.from_numpy((arg + p_total * np.arange(e - s)[:, None]).reshape(-1))
+        best = pts.reshape(3, -1).index_select(1, flat).T  # (T*B, 3) minimising samples
+        _, vec = backend(best, with_vector=True)
         sd_out[s:e] = mins
         # object-frame vector -> world
-        vec_out[s:e] = R.quat_rotate(np.asarray(obj_quat[s:e], np.float32)[:, None], v)
+        vec_out[s:e] = R.quat_rotate(np.asarray(obj_quat[s:e], np.float32)[:, None], np.asarray(vec).reshape(e - s, nb, 3))
     return sd_out, vec_out
 
 
