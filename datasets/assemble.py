@@ -1,0 +1,128 @@
+"""Assembling canonical sequences on the 52-body SMPL-X humanoid (InterMimic body order).
+
+Every converter ends here: world body poses of the humanoid (T, 52, 3) m / (T, 52, 4) wxyz and the object pose,
+in the common frame (z-up, metres), become one :class:`~interprior.reference.schema.Sequence` with velocities and
+the 153 hinge angles of the simulated humanoid. The rigid post-corrections (floor shift, heading) are applied
+here to body and object tracks alike.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from interprior.body_models.skeleton import INTERMIMIC_BODY_NAMES, INTERMIMIC_PARENTS
+from interprior.geometry import rotations as R
+from interprior.reference.schema import (
+    ContactTrack,
+    Embodiment,
+    Sequence,
+    SequenceMeta,
+    human_from_poses,
+    object_from_poses,
+)
+
+from .common import EMBODIMENT
+
+NUM_BODIES = len(INTERMIMIC_BODY_NAMES)  # 52
+#: Store the 153 hinge angles as ``human/dof_pos``. Off while ``reference.io`` shape-checks every field ending in
+#: "pos" as a 3-vector (it refuses (T, 153)); :func:`hinge_angles` gives them on demand meanwhile.
+STORE_DOF_POS = False
+HINGE_AXES = ("x", "y", "z")
+#: The 153 hinge names ``<Body>_x/_y/_z`` of bodies 1..51 (omomo.xml), in ``dof_pos`` column order.
+DOF_NAMES: tuple[str, ...] = tuple(f"{b}_{a}" for b in INTERMIMIC_BODY_NAMES[1:] for a in HINGE_AXES)
+
+
+@functools.lru_cache(maxsize=1)
+def humanoid_embodiment() -> Embodiment:
+    """The reference record of the ``smplx_humanoid`` embodiment (from the embodiment registry when present)."""
+    try:
+        from interprior.embodiments import get_embodiment  # type: ignore[attr-defined]
+
+        emb = get_embodiment(EMBODIMENT).to_reference()
+        if list(emb.body_names) == list(INTERMIMIC_BODY_NAMES):
+            return emb
+    except (ImportError, AttributeError, KeyError):
+        pass
+    return Embodiment(
+        name=EMBODIMENT,
+        kind="smplx_humanoid",
+        body_names=list(INTERMIMIC_BODY_NAMES),
+        parents=INTERMIMIC_PARENTS.astype(np.int32),
+        dof_names=list(DOF_NAMES),
+        attrs={"body_order": "InterMimic omomo.xml", "dof_convention": "intrinsic XYZ Euler per body (hinges)"},
+    )
+
+
+def local_quats(body_quat: np.ndarray) -> np.ndarray:
+    """Parent-relative rotations (T, 51, 4) wxyz of bodies 1..51 from world body rotations (T, 52, 4) wxyz."""
+    par = INTERMIMIC_PARENTS[1:]
+    return R.quat_mul(R.quat_conjugate(body_quat[:, par]), body_quat[:, 1:])
+
+
+def hinge_angles(body_quat: np.ndarray) -> np.ndarray:
+    """The 153 hinge angles (T, 153) rad of the MuJoCo humanoid: intrinsic XYZ Euler angles of each local rotation
+    (formats.md §5.9 item 5: the three hinges of a body compose as x, then y, then z)."""
+    loc = local_quats(np.asarray(body_quat, dtype=np.float64))
+    return R.quat_to_euler(loc, "XYZ").reshape(loc.shape[0], -1)
+
+
+def hinge_to_local_quats(dof_pos: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`hinge_angles`: (T, 153) rad -> local rotations (T, 51, 4) wxyz."""
+    dof = np.asarray(dof_pos, dtype=np.float64)
+    return R.euler_to_quat(dof.reshape(dof.shape[0], -1, 3), "XYZ")
+
+
+def rigid_transform(
+    G: np.ndarray, d: np.ndarray, pos: np.ndarray, quat: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Apply ``x' = G x + d`` to world positions (..., 3) m and orientations (..., 4) wxyz."""
+    qg = R.matrix_to_quat(np.asarray(G, dtype=np.float64))
+    pos = np.asarray(pos, dtype=np.float64) @ np.asarray(G, dtype=np.float64).T + d
+    quat = R.quat_mul(np.broadcast_to(qg, np.shape(quat)), np.asarray(quat, dtype=np.float64))
+    return pos, quat
+
+
+def heading_transform(root_quat0: np.ndarray, pelvis0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World change (G (3, 3), d (3,)) that turns frame 0's humanoid heading (+x body axis, wxyz ``root_quat0``)
+    to world +x and moves frame 0's pelvis ``pelvis0`` (3,) m to x = y = 0 (z unchanged)."""
+    yaw = float(R.heading_angle(np.asarray(root_quat0, dtype=np.float64)))
+    G = R.quat_to_matrix(R.yaw_quat(np.array(-yaw)))
+    p = G @ np.asarray(pelvis0, dtype=np.float64)
+    return G, np.array([-p[0], -p[1], 0.0])
+
+
+def make_sequence(
+    sequence_id: str,
+    meta: SequenceMeta,
+    body_pos: np.ndarray,
+    body_quat: np.ndarray,
+    obj_pos: np.ndarray,
+    obj_quat: np.ndarray,
+    *,
+    smpl_pose: np.ndarray | None = None,
+    smpl_trans: np.ndarray | None = None,
+    betas: np.ndarray | None = None,
+    contact: ContactTrack | None = None,
+) -> Sequence:
+    """One canonical sequence at ``meta.fps`` from humanoid world poses (T, 52, 3) m / (T, 52, 4) wxyz and the
+    object's canonical pose (T, 3) m / (T, 4) wxyz; SMPL parameters are kept as given (T, J, 3) / (T, 3) / (S,)."""
+    if body_pos.shape[1:] != (NUM_BODIES, 3) or body_quat.shape[1:] != (NUM_BODIES, 4):
+        raise ValueError(f"expected (T, {NUM_BODIES}, 3/4) body arrays, got {body_pos.shape} {body_quat.shape}")
+    fps = float(meta.fps)
+    meta.embodiment = EMBODIMENT
+    human = human_from_poses(
+        body_pos, body_quat, fps,
+        dof_pos=hinge_angles(body_quat).astype(np.float32) if STORE_DOF_POS else None,
+        betas=None if betas is None else np.asarray(betas, dtype=np.float32),
+        smpl_pose=None if smpl_pose is None else np.asarray(smpl_pose, dtype=np.float32),
+        smpl_trans=None if smpl_trans is None else np.asarray(smpl_trans, dtype=np.float32),
+    )  # fmt: skip
+    return Sequence(
+        sequence_id=sequence_id,
+        meta=meta,
+        human=human,
+        object=object_from_poses(obj_pos, obj_quat, fps),
+        contact=contact,
+    )
