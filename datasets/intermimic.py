@@ -27,11 +27,11 @@ from interprior.errors import InputError
 from interprior.geometry import rotations as R
 from interprior.reference.schema import ContactTrack, SequenceMeta
 
-from .assemble import heading_transform, make_sequence, rigid_transform
+from .assemble import heading_transform, local_quats, make_sequence, rigid_transform
 from .common import (
     Converted,
-    ConvertOptions,
     Converter,
+    ConvertOptions,
     SourceItem,
     as_array,
     canonical_object,
@@ -81,7 +81,12 @@ def load_tensor(path: str | Path) -> np.ndarray:
     """The (T, 591) float32 array of a ``.pt`` file via the restricted loader; bad files -> InputError."""
     from interprior.safe_load import load_torch
 
-    obj = load_torch(path)
+    try:
+        obj = load_torch(path)
+    except InputError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - torch raises OSError/RuntimeError/pickle errors on bad archives
+        raise InputError(path, None, f"truncated or corrupt torch file: {type(exc).__name__}: {exc}") from exc
     if not hasattr(obj, "detach"):
         raise InputError(path, None, f"expected one torch tensor, got {type(obj).__name__}")
     arr = obj.detach().cpu().numpy()
@@ -186,6 +191,26 @@ def repair_contact_labels(labels: np.ndarray) -> np.ndarray:
     fixed[:, have] = labels[:, DEFECT_SOURCE_SLOT[have]]
     fixed[:, ~have] = 0
     return fixed
+
+
+def to_tensor(seq) -> np.ndarray:
+    """Inverse of the conversion: a canonical sequence on the humanoid -> the InterMimic (T, 591) float32 layout
+    (xyzw quaternions, exp-map dof from the local body rotations, contact labels or zeros)."""
+    h, o = seq.human, seq.object
+    T = seq.num_frames
+    bq = np.asarray(h.body_quat, dtype=np.float64)
+    out = np.zeros((T, NUM_COLS), dtype=np.float64)
+    out[:, ROOT_POS] = h.root_pos
+    out[:, ROOT_ROT] = R.wxyz_to_xyzw(h.root_quat)
+    out[:, DOF_POS] = R.quat_to_axis_angle(local_quats(bq)).reshape(T, -1)
+    out[:, BODY_POS] = np.asarray(h.body_pos).reshape(T, -1)
+    out[:, OBJ_POS] = o.pos
+    out[:, OBJ_ROT] = R.wxyz_to_xyzw(o.quat)
+    if seq.contact is not None:
+        out[:, CONTACT_OBJ] = seq.contact.object
+        out[:, CONTACT_HUMAN] = seq.contact.body
+    out[:, BODY_ROT] = R.wxyz_to_xyzw(bq).reshape(T, -1)
+    return out.astype(np.float32)
 
 
 # ------------------------------------------------------------------------------------------------ convert

@@ -1,0 +1,165 @@
+"""InterMimic .pt converter on the real fixture files (../shared/fixtures/intermimic)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from interprior.datasets import intermimic as im
+from interprior.datasets.assemble import hinge_angles, hinge_to_local_quats, local_quats
+from interprior.datasets.common import ConvertOptions, SourceItem, posed_vertices
+from interprior.errors import InputError
+from interprior.geometry import rotations as R
+from tests.conftest import fixture_path
+
+NEW = ("intermimic", "OMOMO_new", "sub2_largetable_000.pt")
+NEW2 = ("intermimic", "OMOMO_new", "sub2_woodchair_010.pt")
+OLD = ("intermimic", "OMOMO", "sub8_plasticbox_005.pt")
+RET = ("intermimic", "OMOMO_retarget", "sub2_largetable_000.pt")
+
+
+def _convert(parts, **opts):
+    p = fixture_path(*parts)
+    item = SourceItem(key=p.stem, path=str(p), info={"root": str(p.parents[1])})
+    return im.convert(item, ConvertOptions(**opts))
+
+
+def _rot_err(a, b):
+    """Largest quaternion difference up to sign (q and -q are one rotation)."""
+    return float(np.minimum(np.abs(a - b).max(-1), np.abs(a + b).max(-1)).max())
+
+
+@pytest.mark.parametrize("parts", [NEW, NEW2, RET])
+def test_round_trip_to_1e6(parts):
+    raw = im.load_tensor(fixture_path(*parts)).astype(np.float64)
+    conv = _convert(parts)
+    seq = conv.sequences[0]
+    skip = 1 if parts is RET else 0
+    raw = raw[skip:]
+    back = im.to_tensor(seq).astype(np.float64)
+    for sl in (im.ROOT_POS, im.BODY_POS, im.OBJ_POS):  # positions (m)
+        assert np.abs(back[:, sl] - raw[:, sl]).max() < 1e-6
+    for sl in (im.ROOT_ROT, im.OBJ_ROT, im.BODY_ROT):  # xyzw -> wxyz -> xyzw
+        a, b = back[:, sl].reshape(len(raw), -1, 4), raw[:, sl].reshape(len(raw), -1, 4)
+        assert _rot_err(a, b) < 1e-6
+    assert np.array_equal(back[:, im.CONTACT_HUMAN], raw[:, im.CONTACT_HUMAN])
+    assert np.array_equal(back[:, im.CONTACT_OBJ], raw[:, im.CONTACT_OBJ])
+    # the hand-checked row-0 values of formats.md §8.2, now wxyz
+    if parts is NEW:
+        np.testing.assert_allclose(seq.human.root_pos[0], [0.0246, -0.9114, 1.0383], atol=1e-4)
+        np.testing.assert_allclose(seq.human.root_quat[0], [-0.7063, 0.0574, 0.0346, 0.7048], atol=1e-4)
+
+
+@pytest.mark.parametrize("parts", [NEW, OLD, RET])
+def test_dof_layout_exp_map_to_hinges_and_back(parts):
+    """The file's 51 exp-maps -> hinge angles (intrinsic XYZ Euler) -> exp-maps again, to 1e-6, and the file's
+    body rotations compose from them (formats.md §5.9 item 5: <= 2.1e-6 rad)."""
+    raw = im.load_tensor(fixture_path(*parts)).astype(np.float64)
+    raw = raw[im.leading_zero_rows(raw):]
+    t = im.split_tensor(raw, "x")
+    q_file = R.axis_angle_to_quat(t.dof_exp)
+    euler = R.quat_to_euler(q_file, "XYZ").reshape(len(raw), 153)
+    q_back = hinge_to_local_quats(euler)
+    assert _rot_err(q_back, q_file) < 1e-6
+    # hinge angles computed from the body rotations agree with the stored dof
+    assert np.max(R.quat_angle_between(hinge_to_local_quats(hinge_angles(t.body_quat)), q_file)) < 5e-6
+    assert np.max(R.quat_angle_between(local_quats(t.body_quat), q_file)) < 5e-6
+
+
+def test_retarget_row0_dropped():
+    conv = _convert(RET)
+    seq = conv.sequences[0]
+    assert seq.num_frames == 152 and seq.meta.extra["skipped_leading_rows"] == 1
+    np.testing.assert_allclose(seq.human.root_pos[0], [0.0292, -0.8998, 1.0320], atol=1e-4)
+    assert np.all(np.abs(np.linalg.norm(seq.human.body_quat, axis=-1) - 1) < 1e-5)
+
+
+def test_finger_defect_detected_and_new_files_pass():
+    old = im.split_tensor(im.load_tensor(fixture_path(*OLD)), "x")
+    det = im.finger_defect(old.body_pos)
+    assert det["defective"] and det["max_reach_m"] > 0.6 and det["max_bone_std_m"] > 0.1
+    for parts in (NEW, NEW2, RET):
+        raw = im.load_tensor(fixture_path(*parts))
+        t = im.split_tensor(raw[im.leading_zero_rows(raw):], "x")
+        assert not im.finger_defect(t.body_pos)["defective"]
+    # L_Index1 sits at the head in the defective file (formats.md §8.2: 0.0252 m from Head)
+    names = im.INTERMIMIC_BODY_NAMES
+    li, head, lw = names.index("L_Index1"), names.index("Head"), names.index("L_Wrist")
+    assert abs(np.linalg.norm(old.body_pos[0, li] - old.body_pos[0, head]) - 0.0252) < 1e-4
+
+
+def test_finger_defect_refused_or_repaired():
+    with pytest.raises(InputError) as exc:
+        _convert(OLD, finger_defect="refuse")
+    assert "finger" in exc.value.reason and exc.value.path.endswith("sub8_plasticbox_005.pt")
+    conv = _convert(OLD)
+    seq = conv.sequences[0]
+    assert seq.meta.extra["finger_defect"] == "repaired"
+    names = im.INTERMIMIC_BODY_NAMES
+    bp = seq.human.body_pos.astype(np.float64)
+    for side in "LR":
+        d = np.linalg.norm(bp[:, names.index(f"{side}_Index1")] - bp[:, names.index(f"{side}_Wrist")], axis=-1)
+        assert 0.08 < d.min() and d.max() < 0.15  # a real index finger (0.10-0.12 m in the good files)
+    par = im.INTERMIMIC_PARENTS
+    bone = np.linalg.norm(bp[:, 1:] - bp[:, par[1:]], axis=-1)
+    assert bone.std(axis=0).max() < 1e-4  # every bone rigid again
+
+
+def test_right_thumb_rebuild_matches_a_correct_file():
+    """Knock out the right thumb of a correct file and rebuild it the way the repair does: within 1.5 cm."""
+    raw = im.load_tensor(fixture_path(*NEW))
+    t = im.split_tensor(raw, "x")
+    # a synthetic defective file: slot s holds the true body whose SMPL-X id equals SMPLH_TO_INTERMIMIC[s]
+    broken = t.body_pos.copy()
+    have = im.DEFECT_SOURCE_SLOT >= 0
+    broken[:, im.DEFECT_SOURCE_SLOT[have]] = t.body_pos[:, have]
+    fixed = im.repair_fingers(broken, t.body_quat)
+    err = np.linalg.norm(fixed - t.body_pos, axis=-1)
+    assert err[:, have].max() < 1e-7  # moved back exactly
+    assert err[:, ~have].max() < 0.015  # mirrored-left-thumb FK for the lost right thumb
+
+
+def test_object_vertices_identical_before_and_after():
+    p = fixture_path(*NEW)
+    conv = _convert(NEW)
+    seq = conv.sequences[0]
+    mesh = conv.objects["largetable"]
+    from interprior.datasets.common import load_mesh
+
+    v, _ = load_mesh(p.parents[1] / "assets" / "objects" / "largetable" / "largetable.obj")
+    t = im.split_tensor(im.load_tensor(p), "x")
+    m = R.quat_to_matrix(t.obj_quat)
+    before = np.einsum("tij,vj->tvi", m[::10], v) + t.obj_pos[::10, None]
+    after = posed_vertices(mesh, seq.object.pos[::10].astype(np.float64), seq.object.quat[::10].astype(np.float64))
+    assert np.abs(before - after).max() < 1e-5
+    assert np.abs(mesh.vertices.mean(axis=0)).max() < 1e-6
+
+
+def test_bad_inputs_name_file_and_field(tmp_path):
+    import torch
+
+    good = im.load_tensor(fixture_path(*NEW))
+    cases = {
+        "shape": torch.zeros(10, 500),
+        "nan": torch.from_numpy(np.where(np.arange(591) == 5, np.nan, good[:10])),
+        "quat": torch.from_numpy(np.concatenate([good[:5, :3], good[:5, 3:7] * 2, good[:5, 7:]], axis=1)),
+        "contact": torch.from_numpy(np.concatenate([good[:5, :331], good[:5, 331:383] + 0.5, good[:5, 383:]], 1)),
+    }
+    for name, tensor in cases.items():
+        path = tmp_path / f"sub2_largetable_{name}.pt"
+        torch.save(tensor, path)
+        with pytest.raises(InputError) as exc:
+            im.convert_tensor(im.load_tensor(path), path, ConvertOptions(), None, sequence_id="x")
+        assert exc.value.path == str(path) and exc.value.field
+    trunc = tmp_path / "sub2_largetable_trunc.pt"
+    trunc.write_bytes(fixture_path(*NEW).read_bytes()[:5000])
+    with pytest.raises(InputError) as exc:
+        im.load_tensor(trunc)
+    assert str(trunc) in str(exc.value)
+    (tmp_path / "v").mkdir()
+    unknown = tmp_path / "v" / "sub2_unknownthing_000.pt"
+    torch.save(torch.from_numpy(good), unknown)
+    item = SourceItem(key="k", path=str(unknown), info={"root": str(tmp_path)})
+    with pytest.raises(InputError) as exc:  # a missing mesh
+        im.convert(item, ConvertOptions(objects_dir=str(tmp_path)))
+    assert "unknownthing" in exc.value.reason and exc.value.field == "object"
