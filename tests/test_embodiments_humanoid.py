@@ -1,0 +1,187 @@
+"""The simulated SMPL-X humanoid against InterMimic's real ``omomo.xml`` (../shared/fixtures/intermimic)."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from conftest import fixture_path
+from interprior.embodiments import get_embodiment
+from interprior.embodiments import humanoid_shape as HS
+from interprior.embodiments.smplx_humanoid import BODY_NAMES, PARENTS, build_humanoid_spec, humanoid_skeleton
+from interprior.geometry import rotations as R
+
+
+@pytest.fixture(scope="module")
+def omomo():
+    return mujoco.MjModel.from_xml_path(str(fixture_path("intermimic", "assets", "smplx", "omomo.xml")))
+
+
+@pytest.fixture(scope="module")
+def humanoid():
+    return build_humanoid_spec().compile()
+
+
+def _hinges(m):
+    return [m.joint(j).name for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+
+
+def _world_joints(m):
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    return {m.body(i).name: d.xpos[i].copy() for i in range(1, m.nbody)}
+
+
+def test_same_bodies_dofs_joint_order_and_ranges_as_omomo(omomo, humanoid):
+    assert [humanoid.body(i).name for i in range(1, humanoid.nbody)] == [omomo.body(i).name for i in range(1, 53)]
+    assert list(BODY_NAMES) == [omomo.body(i).name for i in range(1, 53)]
+    np.testing.assert_array_equal(humanoid.body_parentid[1:] - 1, np.where(PARENTS < 0, -1, PARENTS))
+    assert (humanoid.nq, humanoid.nv, humanoid.nu) == (omomo.nq, omomo.nv, omomo.nu) == (160, 159, 153)
+    assert _hinges(humanoid) == _hinges(omomo)
+    for name in _hinges(omomo):
+        jo, jh = omomo.joint(name), humanoid.joint(name)
+        np.testing.assert_allclose(jh.range, jo.range, atol=1e-6)  # both radians after compilation
+        np.testing.assert_array_equal(humanoid.jnt_axis[jh.id], omomo.jnt_axis[jo.id])
+    # actuator order = hinge order
+    assert [humanoid.actuator(i).name for i in range(153)] == _hinges(omomo)
+
+
+def test_hinge_semantics_match_omomo_at_random_configurations(omomo, humanoid):
+    """Body frames are world-aligned at rest and the hinges compose as intrinsic XYZ in both models, so the same
+    hinge angles give the same body orientations."""
+    rng = np.random.default_rng(0)
+    do, dh = mujoco.MjData(omomo), mujoco.MjData(humanoid)
+    for _ in range(50):
+        q = rng.uniform(-1.0, 1.0, size=153)
+        quat = R.quat_normalize(rng.normal(size=4))
+        do.qpos[3:7] = dh.qpos[3:7] = quat
+        do.qpos[7:], dh.qpos[7:] = q, q
+        mujoco.mj_kinematics(omomo, do)
+        mujoco.mj_kinematics(humanoid, dh)
+        ang = R.quat_angle_between(do.xquat[1:], dh.xquat[1:])
+        assert np.max(ang) < 1e-6
+
+
+# Anatomical segments (joint-to-joint distances at the rest pose) that the β = 0 mean shape reproduces within 10 %
+# of the OMOMO subject in omomo.xml ...
+SEGMENTS = {
+    "L thigh": ("L_Hip", "L_Knee"), "R thigh": ("R_Hip", "R_Knee"), "L shank": ("L_Knee", "L_Ankle"),
+    "R shank": ("R_Knee", "R_Ankle"), "L upper arm": ("L_Shoulder", "L_Elbow"), "R upper arm": ("R_Shoulder", "R_Elbow"),
+    "L forearm": ("L_Elbow", "L_Wrist"), "R forearm": ("R_Elbow", "R_Wrist"), "L hand": ("L_Wrist", "L_Middle1"),
+    "R hand": ("R_Wrist", "R_Middle1"), "trunk": ("Pelvis", "Neck"), "chest-shoulder": ("Chest", "L_Shoulder"),
+    "shoulder span": ("L_Shoulder", "R_Shoulder"), "stature head-toe": ("Head", "L_Toe"),
+    "thumb": ("L_Thumb1", "L_Thumb3"),
+}  # fmt: skip
+# ... and the ones where that subject (whose betas are unknown) differs from the mean shape by more, pinned at
+# their measured ratio (mean shape / omomo) so a change shows up: hip width, foot length, neck-head, index finger.
+KNOWN_SHAPE_DIFFERENCES = {
+    "hip width": (("L_Hip", "R_Hip"), 0.807), "L foot": (("L_Ankle", "L_Toe"), 1.122),
+    "neck-head": (("Neck", "Head"), 1.101), "L index": (("L_Index1", "L_Index3"), 1.100),
+}  # fmt: skip
+
+
+def test_segment_lengths_and_mass_close_to_omomo(omomo, humanoid):
+    a, b = _world_joints(humanoid), _world_joints(omomo)
+
+    def ratio(p, q):
+        return np.linalg.norm(a[p] - a[q]) / np.linalg.norm(b[p] - b[q])
+
+    bad = {k: round(ratio(*v), 3) for k, v in SEGMENTS.items() if abs(ratio(*v) - 1) > 0.10}
+    assert not bad, f"segments off by > 10 %: {bad}"
+    for k, ((p, q), expected) in KNOWN_SHAPE_DIFFERENCES.items():
+        assert ratio(p, q) == pytest.approx(expected, abs=0.01), k
+    m_h, m_o = humanoid.body_mass[1:].sum(), omomo.body_mass[1:].sum()
+    assert m_o == pytest.approx(74.07, abs=0.01)
+    assert abs(m_h - m_o) / m_o < 0.15
+
+
+def test_pd_gains_are_omomo_gains_as_position_actuators(omomo, humanoid):
+    pd = get_embodiment("smplx_humanoid").pd
+    for name in _hinges(omomo):
+        jo = omomo.joint(name).id
+        i = pd.index(name)
+        assert pd.kp[i] == omomo.jnt_stiffness[jo] and pd.kd[i] == omomo.dof_damping[omomo.jnt_dofadr[jo]]
+        assert pd.armature[i] == pytest.approx(omomo.dof_armature[omomo.jnt_dofadr[jo]])
+        act = humanoid.actuator(name)
+        assert act.gainprm[0] == pd.kp[i] and act.biasprm[1] == -pd.kp[i] and act.biasprm[2] == -pd.kd[i]
+    assert np.all(humanoid.jnt_stiffness == 0) and np.all(humanoid.dof_damping == 0)  # no passive springs
+
+
+def test_stands_one_second_under_pd_hold(humanoid):
+    """'Stands without exploding' = on a floor, PD targets = the rest pose, 1 s of simulation: every state finite,
+    pelvis height within 3 cm of the start, pelvis tilt < 10°, and all joint speeds < 2 rad/s at the end."""
+    spec = build_humanoid_spec()
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1])
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    z0 = d.qpos[2]
+    assert d.ncon == 0 and z0 > 0.8  # soles exactly on the floor at qpos0, nothing interpenetrating
+    for _ in range(round(1.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        assert np.all(np.isfinite(d.qpos))
+    assert abs(d.qpos[2] - z0) < 0.03
+    up = R.quat_rotate(d.qpos[3:7], np.array([0.0, 0.0, 1.0]))
+    assert up[2] > math.cos(math.radians(10))
+    assert np.abs(d.qvel[6:]).max() < 2.0
+
+
+def test_default_shape_masses_follow_de_leva_fractions(humanoid):
+    f = HS.mass_fractions()
+    assert f.sum() == pytest.approx(1.0)
+    thigh = BODY_NAMES.index("L_Hip")
+    assert f[thigh] == pytest.approx(0.1416)  # de Leva 1996 male thigh, 14.16 %
+    np.testing.assert_allclose(humanoid.body_mass[1:], f * HS.DEFAULT_TOTAL_MASS, rtol=1e-9)
+
+
+def test_primitives_fitted_from_vertices_recover_known_radii():
+    """Synthetic 'mesh': points on a capsule of radius r around each limb bone and on spheres for pelvis/head;
+    the fit must recover r (median distance to the bone axis)."""
+    sk = humanoid_skeleton()
+    default = HS.default_shape(sk.joints, PARENTS)
+    rng = np.random.default_rng(0)
+    verts, owner, radii = [], [], {}
+    for i, p in enumerate(default.primitives):
+        if p.kind != "capsule":
+            continue
+        a, b = np.array(p.fromto[:3]), np.array(p.fromto[3:])
+        r = 0.5 * p.size[0] + 0.01  # deliberately not the default radius
+        axis = (b - a) / np.linalg.norm(b - a)
+        u = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+        u /= np.linalg.norm(u)
+        w = np.cross(axis, u)
+        t, phi = rng.uniform(0, 1, 200), rng.uniform(0, 2 * np.pi, 200)
+        pts = a + t[:, None] * (b - a) + r * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * w)
+        verts.append(pts + sk.joints[i])
+        owner += [i] * 200
+        radii[i] = r
+    weights = np.eye(52)[np.array(owner)]
+    shape = HS.shape_from_vertices(np.concatenate(verts), weights, sk.joints, PARENTS, total_mass=80.0)
+    for i, r in radii.items():
+        assert shape.primitives[i].size[0] == pytest.approx(r, abs=1e-9), BODY_NAMES[i]
+    # bodies without vertices keep their defaults; masses follow the total
+    assert shape.primitives[0].size == default.primitives[0].size
+    assert sum(p.mass for p in shape.primitives) == pytest.approx(80.0)
+
+
+def test_mesh_volume_of_a_unit_cube_and_mass_from_volume():
+    import trimesh
+
+    box = trimesh.creation.box(extents=(1.0, 2.0, 0.5))
+    assert HS.mesh_volume(box.vertices, box.faces) == pytest.approx(1.0)
+    # a 0.07 m³ "body" (box) owned by the pelvis -> 70 kg at 1000 kg/m³, split by the de Leva fractions
+    body = trimesh.creation.box(extents=(0.4, 0.25, 0.7))
+    sk = humanoid_skeleton()
+    w = np.zeros((len(body.vertices), 52))
+    w[:, 0] = 1.0
+    shape = HS.shape_from_vertices(body.vertices, w, sk.joints, PARENTS, faces=body.faces)
+    assert shape.total_mass == pytest.approx(70.0)
+    assert shape.primitives[0].mass == pytest.approx(70.0 * HS.mass_fractions()[0])
+
+
+def test_betas_without_model_files_is_a_clear_error(monkeypatch, tmp_path):
+    with pytest.raises((RuntimeError, FileNotFoundError, ValueError)):
+        build_humanoid_spec(betas=np.zeros(10), body_models_dir=tmp_path)
