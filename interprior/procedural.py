@@ -52,7 +52,7 @@ class WalkLiftConfig:
     lift_time: float = 1.4
     step_hz: float = 0.9  # gait cycles per second (two steps per cycle)
     hip_amp: float = 0.45
-    knee_amp: float = 0.9
+    knee_amp: float = 1.1
     box_depth: float = 0.30  # m, along the walking direction
     heading: float = 0.0  # rad, walking direction (yaw)
     seed: int = 0
@@ -84,7 +84,7 @@ def forward_kinematics(root_pos: np.ndarray, local_quat: np.ndarray, offsets: np
 
 
 def _joint_curves(cfg: WalkLiftConfig, t: np.ndarray) -> tuple[np.ndarray, dict]:
-    """Local joint axis-angles (T, 52, 3) in each parent's frame (x fwd, y left, z up at rest)."""
+    """Local joint axis-angles (T, 52, 3) in each parent's frame (x fwd, y left, z up at rest), and events."""
     T = t.shape[0]
     aa = np.zeros((T, len(BODY_NAMES), 3))
     t_bend = cfg.walk_time
@@ -94,18 +94,17 @@ def _joint_curves(cfg: WalkLiftConfig, t: np.ndarray) -> tuple[np.ndarray, dict]
     bend = _smoothstep((t - t_bend) / cfg.bend_time) * (1 - _smoothstep((t - t_lift) / cfg.lift_time))
     carry = _smoothstep((t - t_lift) / cfg.lift_time)
     reach = np.maximum(bend, carry)
-    phase = 2 * np.pi * cfg.step_hz * t
-    for side, shift in (("L", 0.0), ("R", np.pi)):
-        ph = phase + shift
-        hip = cfg.hip_amp * np.sin(ph) * walk_env  # + = leg forward
-        knee = cfg.knee_amp * np.clip(np.cos(ph), 0, None) ** 2 * walk_env + 0.05
-        # squat: hips flex, knees flex, ankles dorsiflex (feet stay flat)
+    phase = cfg.step_hz * t  # gait cycles
+    hips, knees = _gait(cfg, phase, walk_env)
+    for k, (side, shift) in enumerate((("L", 0.0), ("R", 0.5))):
+        hip, knee = hips[k], knees[k]
+        ph = 2 * np.pi * (phase + shift)
+        # squat: hips and knees flex; the ankle keeps the foot level (pitch of the shank undone)
         hip = hip + 1.35 * bend
         knee = knee + 2.0 * bend
-        ankle = -0.6 * bend + 0.15 * np.sin(ph) * walk_env
         aa[:, _index(f"{side}_Hip"), 1] = -hip
         aa[:, _index(f"{side}_Knee"), 1] = knee
-        aa[:, _index(f"{side}_Ankle"), 1] = -ankle - (hip - knee) * 0.0
+        aa[:, _index(f"{side}_Ankle"), 1] = hip - knee
         sign = 1.0 if side == "L" else -1.0
         swing = -0.35 * np.sin(ph) * walk_env  # arms swing opposite to the legs
         # arms: from the T-pose down to the sides (about x), then flexed forward (about y) to reach the box
@@ -117,8 +116,20 @@ def _joint_curves(cfg: WalkLiftConfig, t: np.ndarray) -> tuple[np.ndarray, dict]
     aa[:, _index("Chest"), 1] = 0.35 * bend - 0.1 * carry
     aa[:, _index("Torso"), 1] = 0.05 * walk_env
     aa[:, _index("Pelvis"), 2] = cfg.heading
-    events = {"grasp_frame": int(round(t_grasp * cfg.fps)), "lift_frame": int(round(t_lift * cfg.fps))}
+    events = {"grasp_frame": int(round(t_grasp * cfg.fps)), "lift_frame": int(round(t_lift * cfg.fps)),
+              "stance": (np.mod(phase, 1.0) >= 0.5).astype(np.int64)}
     return aa, events
+
+
+def _gait(cfg: WalkLiftConfig, phase: np.ndarray, env: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sagittal hip and knee flexion (2, T) rad of the left/right leg: stance for gait phase u in [0, 0.5)
+    (hip extends at a constant rate, knee straight), swing in [0.5, 1) (knee flexes early and extends before
+    touch-down, so the swing foot clears the stance foot)."""
+    u = np.mod(phase[None] + np.array([[0.0], [0.5]]), 1.0)
+    sw = np.clip((u - 0.5) / 0.5, 0.0, 1.0)
+    hip = np.where(u < 0.5, 1 - 4 * u, -1 + 2 * _smoothstep(sw)) * cfg.hip_amp * env  # + = leg forward
+    knee = np.where(u < 0.5, 0.0, 2.0 * np.sin(np.pi * sw) * (1 - sw)) * cfg.knee_amp * env + 0.05
+    return hip, knee
 
 
 def _compose(flex: np.ndarray, down: np.ndarray) -> np.ndarray:
@@ -128,15 +139,14 @@ def _compose(flex: np.ndarray, down: np.ndarray) -> np.ndarray:
     return R.quat_to_axis_angle(R.quat_mul(qy, qx))
 
 
-def _plant_feet(pos_local: np.ndarray) -> np.ndarray:
-    """Root positions (T, 3) that keep the current stance foot fixed in xy and the lowest foot on the floor.
+def _plant_feet(pos_local: np.ndarray, stance: np.ndarray) -> np.ndarray:
+    """Root positions (T, 3) that keep the stance foot fixed in xy and the lowest foot on the floor.
 
-    ``pos_local`` (T, 52, 3) are body positions with the root at the origin (m)."""
-    feet = np.stack([(pos_local[:, _index(f"{s}_Ankle")] + pos_local[:, _index(f"{s}_Toe")]) / 2
-                     for s in ("L", "R")], axis=1)  # (T, 2, 3) mid-foot points
+    ``pos_local`` (T, 52, 3) are body positions with the root at the origin (m); ``stance`` (T,) is 0 where the
+    left foot bears the weight, 1 for the right (from the gait phase)."""
+    feet = pos_local[:, [_index("L_Ankle"), _index("R_Ankle")]]  # (T, 2, 3) the planted points
     foot_low = np.minimum(pos_local[:, [_index("L_Ankle"), _index("R_Ankle")], 2] - 0.06,
                           pos_local[:, [_index("L_Toe"), _index("R_Toe")], 2])  # (T, 2) foot sole heights
-    stance = np.argmin(foot_low, axis=1)  # (T,)
     rows = np.arange(pos_local.shape[0])
     d = np.zeros((pos_local.shape[0], 2))
     d[1:] = feet[rows[1:], stance[1:], :2] - feet[rows[:-1], stance[1:], :2]
@@ -164,7 +174,7 @@ def walk_and_lift(cfg: WalkLiftConfig | None = None, sequence_id: str = "procedu
     local = R.axis_angle_to_quat(aa)
     offsets = rest_offsets()
     pos0, _ = forward_kinematics(np.zeros((T, 3)), local, offsets)
-    root = _plant_feet(pos0)
+    root = _plant_feet(pos0, events.pop("stance"))
     body_pos, body_quat = forward_kinematics(root, local, offsets)
     lw, rw = body_pos[:, _index("L_Wrist")], body_pos[:, _index("R_Wrist")]
     g = events["grasp_frame"]
