@@ -296,8 +296,8 @@ KEY_BODIES_29 = (
     "right_shoulder_yaw_link", "right_elbow_link", "right_wrist_yaw_link",
 )  # fmt: skip
 KEY_BODIES_39 = KEY_BODIES_29[:8] + ("mid360_link",) + KEY_BODIES_29[8:]
-HAND_BODIES = ("left_wrist_yaw_link", "right_wrist_yaw_link")
-HAND_BODIES_39 = ("left_rubber_hand", "right_rubber_hand")
+HAND_BODIES = ("left_wrist_yaw_link", "right_wrist_yaw_link")  # carry the hand collision boxes (also in g1_39,
+# whose *_rubber_hand bodies are geometry-free markers at the palm)
 FOOT_BODIES = ("left_ankle_roll_link", "right_ankle_roll_link")
 CONTACT_BODIES = (
     "pelvis", "torso_link", "left_elbow_link", "left_wrist_yaw_link", "right_elbow_link", "right_wrist_yaw_link",

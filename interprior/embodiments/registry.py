@@ -48,6 +48,7 @@ class EmbodimentSpec:
     foot_bodies: tuple[str, ...]
     pd: PDConfig
     _builder: Callable[..., object] = field(repr=False, compare=False, default=None)
+    joint_names: tuple[str, ...] | None = None  # articulations (a 3-hinge ball = one joint); None = dof_names
     attrs: dict = field(default_factory=dict, compare=False)
 
     # ------------------------------------------------------------------ models
@@ -119,7 +120,8 @@ class EmbodimentSpec:
         attrs.update({k: v for k, v in self.attrs.items() if isinstance(v, (str, int, float, bool))})
         return Embodiment(
             name=self.name, kind=self.kind, body_names=list(self.body_names),
-            parents=np.asarray(self.parents, dtype=np.int32), joint_names=list(self.dof_names),
+            parents=np.asarray(self.parents, dtype=np.int32),
+            joint_names=list(self.joint_names or self.dof_names),
             dof_names=list(self.dof_names), rest_offsets=self.rest_offsets(), attrs=attrs,
         )  # fmt: skip
 
@@ -167,7 +169,7 @@ def _g1_factory(fixed_links: bool) -> Callable[[], EmbodimentSpec]:
                          if fixed_links else "Unitree G1 29-DoF (g1_29dof_rev_1_0), built-in primitive collision"),
             body_names=names, parents=_parents_from_names(names, parent_of), dof_names=C.JOINT_NAMES,
             key_bodies=C.KEY_BODIES_39 if fixed_links else C.KEY_BODIES_29, contact_bodies=C.CONTACT_BODIES,
-            hand_bodies=C.HAND_BODIES_39 if fixed_links else C.HAND_BODIES, fingertip_bodies=(),
+            hand_bodies=C.HAND_BODIES, fingertip_bodies=(),
             foot_bodies=C.FOOT_BODIES, pd=g1.g1_pd_config(),
             _builder=lambda: g1.build_g1_spec(fixed_links=fixed_links),
             attrs={"source": "menagerie unitree_g1/g1.xml @71f066ad figures (interprior.embodiments.g1_constants)",

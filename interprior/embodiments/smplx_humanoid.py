@@ -221,6 +221,7 @@ def embodiment_spec():
         body_names=BODY_NAMES, parents=PARENTS, dof_names=DOF_NAMES, key_bodies=KEY_BODIES,
         contact_bodies=BODY_NAMES, hand_bodies=HAND_BODIES, fingertip_bodies=FINGERTIP_BODIES,
         foot_bodies=FOOT_BODIES, pd=HumanoidPDTable().to_pd_config(), _builder=builder,
+        joint_names=BODY_NAMES[1:],
         attrs={"shape_conditioned": True, "skeleton": "mean_shape",
                "source": "InterMimic omomo.xml body order/joints/gains; SMPL-X beta=0 rest joints"},
     )  # fmt: skip
