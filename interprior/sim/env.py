@@ -1,0 +1,240 @@
+"""Gymnasium-style vector environment for human-object interaction on MuJoCo (all three training stages).
+
+``HoiVecEnv(scene, library, cfg)`` steps ``cfg.num_envs`` copies of a :class:`~interprior.sim.scene.Scene` at
+30 Hz (2 x 1/60 s physics steps), tracking references from a :class:`~interprior.sim.reset.MotionLibrary`.
+
+``reset() -> (obs, info)`` and ``step(action) -> (obs, reward, terminated, truncated, info)`` with torch tensors
+of leading dim N and **dict observations**:
+
+  * ``obs``  (N, Dx): the paper's x_t flattened (:data:`interprior.sim.observations.OBS_LAYOUT` order);
+  * ``goal`` (N, G, F): masked residual goals for offsets K = {1, 2, 4, 16} and L, masks per ``cfg.task``
+    (:func:`interprior.sim.goals.flatten_goals`, F = 19 B + 14);
+  * ``goal_full`` (N, G, F): the same goals fully revealed (the expert's and the encoder's input).
+
+Finished environments are reset inside ``step`` (same-step auto-reset, as rsl_rl expects); the observation
+returned for them is the first one of the new episode and ``info["final_obs"]`` holds the last one.
+Reward modes: ``expert`` (Sec. 3.2), ``post_training`` (Sec. 3.4), ``getup`` (D.3, with fall-free episodes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+
+from interprior.geometry import rotations as R
+from interprior.sim import goals as G
+from interprior.sim import rewards as RW
+from interprior.sim.backend import make_backend
+from interprior.sim.control import ActionMap
+from interprior.sim.observations import compute_observation, flatten_observation
+from interprior.sim.perturbations import (
+    DynamicsRandomization,
+    ImpulseConfig,
+    sample_dynamics,
+    sample_impulses,
+)
+from interprior.sim.reset import MotionLibrary, ResetNoise, interaction_from_sdf, noisy_reset_state
+from interprior.sim.state import HoiState
+from interprior.sim.terminations import TerminationConfig, compute_terminations
+
+
+@dataclass
+class EnvConfig:
+    num_envs: int = 64
+    task: str = "random"  # goal masks of "goal": full | random | snapshot | trajectory | contact
+    reward: str = "expert"  # expert | post_training | getup
+    mask: G.MaskConfig = field(default_factory=G.MaskConfig)
+    short_offsets: tuple[int, ...] = G.SHORT_OFFSETS
+    max_long_horizon: int = G.MAX_LONG_HORIZON
+    max_episode_steps: int = 300
+    reset_noise: ResetNoise = field(default_factory=ResetNoise)
+    impulses: ImpulseConfig | None = None
+    dynamics: DynamicsRandomization | None = None
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    tracking: RW.TrackingWeights = field(default_factory=RW.TrackingWeights)
+    w_ter: float = 30.0
+    goal_threshold: float = 1.0  # tau of the sparse goal reward (masked L1 residual)
+    r_succ: float = 1.0
+    backend: str = "cpu"
+    nthread: int = 0  # C backend threads (0 = all CPUs)
+    seed: int = 0
+    hand_fingertips: dict[str, tuple[str, ...]] | None = None  # hand -> (thumb tip, other tips...) body names
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+SMPLX_FINGERTIPS = {"L": ("L_Thumb3", "L_Index3", "L_Middle3", "L_Ring3", "L_Pinky3"),
+                    "R": ("R_Thumb3", "R_Index3", "R_Middle3", "R_Ring3", "R_Pinky3")}
+
+
+class HoiVecEnv:
+    """See module doc.  ``action_map`` turns policy actions into PD targets (default: identity joint targets)."""
+
+    def __init__(self, scene, library: MotionLibrary, cfg: EnvConfig = EnvConfig(), action_map: ActionMap | None = None):
+        self.scene, self.lib, self.cfg = scene, library, cfg
+        self.num_envs = n = cfg.num_envs
+        self.backend = make_backend(scene, n, cfg.backend, **({"nthread": cfg.nthread} if cfg.backend == "cpu" else {}))
+        m = scene.model
+        self.action_map = action_map or ActionMap("joint", np.ones(m.nu), np.zeros(m.nu))
+        self.num_actions = self.action_map.action_dim
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        names = scene.body_names
+        hands = set(scene.meta.get("hand_bodies") or [b for b in names if "hand" in b.lower() or "wrist" in b.lower()
+                                                       or any(f in b for f in ("Index", "Middle", "Ring", "Pinky", "Thumb"))])
+        self.hand_mask = torch.tensor([b in hands for b in names])
+        keys = set(scene.meta.get("key_bodies") or names)
+        self.key_mask = torch.tensor([b in keys for b in names])
+        tips = cfg.hand_fingertips if cfg.hand_fingertips is not None else (
+            SMPLX_FINGERTIPS if all(t in names for v in SMPLX_FINGERTIPS.values() for t in v) else {})
+        self.tip_idx = torch.tensor([[names.index(t) for t in v] for v in tips.values()], dtype=torch.long) if tips else None
+        self.hand_of_tips = [[names.index(t) for t in v] for v in tips.values()]
+        self.torso_idx = next((i for i, b in enumerate(names) if b.lower() in ("torso", "torso_link", "chest")), 0)
+        self.seq = torch.zeros(n, dtype=torch.long)
+        self.t = torch.zeros(n, dtype=torch.long)
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long)
+        self.L = G.sample_long_horizon(n, cfg.max_long_horizon, self.gen)
+        self.masks = G.sample_masks(n, len(cfg.short_offsets) + 1, scene.num_bodies, cfg.mask, self.gen)
+        self.missing = torch.zeros(n, dtype=torch.long)
+        self._act_dof = scene.actuator_dof_adr
+        if cfg.dynamics is not None:
+            self.backend.apply_dynamics(sample_dynamics(n, cfg.dynamics, self.gen))
+        self._obs: dict[str, torch.Tensor] | None = None
+
+    # ------------------------------------------------------------------------------------------- state
+    def read_state(self) -> HoiState:
+        """The simulated world-frame state of every env as a float32 :class:`HoiState` (N,)."""
+        sc, f = self.scene, self.backend.fields()
+        lin, ang = self.backend.body_velocities(f)
+        t = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
+        ids, ob, n, b = sc.body_ids, sc.object_body_id, self.num_envs, sc.num_bodies
+        st = HoiState.zeros((n,), b)
+        st.body_pos, st.body_quat = t(f["xpos"][:, ids]), t(f["xquat"][:, ids])
+        st.body_lin_vel, st.body_ang_vel = t(lin[:, ids]), t(ang[:, ids])
+        if ob >= 0:
+            st.obj_pos, st.obj_quat = t(f["xpos"][:, ob]), t(f["xquat"][:, ob])
+            st.obj_lin_vel, st.obj_ang_vel = t(lin[:, ob]), t(ang[:, ob])
+            if sc.contact_adr is not None:
+                st.contact = (t(f["sensordata"][:, sc.contact_adr]) > 0).float()
+            if sc.sdf is not None:
+                st = interaction_from_sdf(st, sc.sdf)
+        return st
+
+    def reference(self, offset: torch.Tensor | int = 0) -> tuple[HoiState, torch.Tensor]:
+        """Reference state and contact labels at ``t + offset`` for every env (offset (N,) or (N, G) frames)."""
+        off = torch.as_tensor(offset)
+        tt = self.t + off if off.ndim <= 1 else self.t[:, None] + off
+        seq = self.seq if tt.ndim == 1 else self.seq[:, None].expand_as(tt)
+        idx = self.lib.global_index(seq, tt)
+        return self.lib.state.index(idx), self.lib.labels[idx]
+
+    # ---------------------------------------------------------------------------------------- episodes
+    def _reset_ids(self, ids: torch.Tensor) -> None:
+        if len(ids) == 0:
+            return
+        seq, frame = self.lib.sample_starts(len(ids), self.gen)
+        self.seq[ids], self.t[ids] = seq, frame
+        self.episode_length_buf[ids] = 0
+        self.missing[ids] = 0
+        self.L[ids] = G.sample_long_horizon(len(ids), self.cfg.max_long_horizon, self.gen)
+        self.masks = G.reset_masks(self.masks, ids, self.cfg.mask, self.gen)
+        qpos, qvel = noisy_reset_state(self.lib, self.scene, self.lib.global_index(seq, frame), self.cfg.reset_noise,
+                                       self.gen)
+        self.backend.set_state(ids.numpy(), qpos, qvel)
+
+    def _observe(self, state: HoiState) -> dict[str, torch.Tensor]:
+        x = flatten_observation(compute_observation(state))
+        offsets = G.goal_offsets(self.L, self.cfg.short_offsets)
+        goal_state, _ = self.reference(offsets)
+        contact_bodies = goal_state.contact[:, -1] > 0.5
+        masks = G.task_masks(self.cfg.task, self.masks, contact_bodies)
+        enc = G.encode_goals(goal_state, state, masks, offsets)
+        full = G.encode_goals(goal_state, state, G.task_masks("full", masks), offsets)
+        self._goal_enc = enc
+        return {"obs": x, "goal": G.flatten_goals(enc), "goal_full": G.flatten_goals(full)}
+
+    def reset(self, seed: int | None = None):
+        if seed is not None:
+            self.gen.manual_seed(seed)
+        self._reset_ids(torch.arange(self.num_envs))
+        self._state = self.read_state()
+        self._obs = self._observe(self._state)
+        return self._obs, {}
+
+    def get_observations(self) -> dict[str, torch.Tensor]:
+        if self._obs is None:
+            self.reset()
+        return self._obs
+
+    # -------------------------------------------------------------------------------------------- step
+    def _hand_reward(self, state: HoiState) -> torch.Tensor:
+        if self.tip_idx is None:
+            return torch.ones(self.num_envs)
+        vec = state.body_obj_vec[:, self.tip_idx]  # (N, H, 5, 3)
+        # a hand is "about to interact" if any of its bodies is labelled in contact within the short horizon
+        _, labels = self.reference(torch.as_tensor(self.cfg.short_offsets)[None].expand(self.num_envs, -1))
+        hand_lab = torch.stack([labels[:, :, idx].amax(dim=(-1, -2)) for idx in self.hand_of_tips], dim=-1)
+        return RW.hand_reward(vec[:, :, 0], vec[:, :, 1:], hand_lab > 0)
+
+    def _rewards(self, state: HoiState, ctrl_torque, qvel) -> tuple[torch.Tensor, dict, dict]:
+        ref, labels = self.reference(0)
+        term, self.missing = compute_terminations(state, ref, labels, self.hand_mask, self.key_mask, self.missing,
+                                                  self.cfg.termination)
+        r_energy = RW.energy_reward(ctrl_torque, qvel, self.cfg.tracking.energy)
+        r_hand = self._hand_reward(state)
+        parts = {"energy": r_energy, "hand": r_hand}
+        kind = self.cfg.reward
+        if kind == "expert":
+            tr = RW.tracking_reward(state, ref, labels, self.hand_mask, self.cfg.tracking)
+            parts.update(tr)
+            rew = RW.expert_reward(tr["track"], r_energy, r_hand, term["any"], self.cfg.w_ter)
+        elif kind == "post_training":
+            dist = G.masked_goal_distance(self._goal_enc)
+            r_goal = RW.sparse_goal_reward(dist, self.cfg.goal_threshold, self.cfg.r_succ)
+            parts["goal"] = r_goal
+            term = {**term, "any": term["fall"]}
+            rew = RW.post_training_reward(r_energy, r_hand, r_goal, term["any"], self.cfg.w_ter)
+        elif kind == "getup":
+            up = R.quat_rotate(state.body_quat[:, self.torso_idx], torch.tensor([0.0, 0.0, 1.0]).expand(self.num_envs, 3))
+            rew = RW.getup_reward(state.body_pos[:, 0, 2], up) * r_energy
+            term = {k: torch.zeros_like(v) for k, v in term.items()}
+        else:
+            raise ValueError(f"EnvConfig.reward must be expert | post_training | getup, got {kind!r}")
+        return rew, term, parts
+
+    def step(self, action: torch.Tensor):
+        ctrl = self.action_map(action).double().numpy()
+        if self.cfg.impulses is not None:
+            imp = sample_impulses(self.num_envs, self.episode_length_buf, self.cfg.impulses, self.gen)
+            ids = torch.nonzero(imp.mask).flatten().numpy()
+            if len(ids):
+                self.backend.add_velocity(ids, self.scene.root_dof_adr, imp.root_lin[ids].double().numpy())
+                if self.scene.object_body_id >= 0:
+                    self.backend.add_velocity(ids, self.scene.object_dof_adr, torch.cat(
+                        [imp.obj_lin[ids], imp.obj_ang[ids]], -1).double().numpy())
+        self.backend.step(ctrl)
+        self.t += 1
+        self.episode_length_buf += 1
+        state = self.read_state()
+        f = self.backend.fields()
+        torque = torch.as_tensor(f["qfrc_actuator"][:, self._act_dof], dtype=torch.float32)
+        qvel = torch.as_tensor(f["qvel"][:, self._act_dof], dtype=torch.float32)
+        self.L = G.step_long_horizon(self.L, self.cfg.max_long_horizon, self.gen)
+        self.masks = G.step_masks(self.masks, self.cfg.mask, self.gen)
+        self._obs = self._observe(state)  # goals of the new step, used by the post-training reward
+        rew, term, parts = self._rewards(state, torque, qvel)
+        terminated = term["any"]
+        truncated = (self.t >= self.lib.seq_len[self.seq] - 1) | (self.episode_length_buf >= self.cfg.max_episode_steps)
+        done = terminated | truncated
+        info = {"terminations": term, "reward_terms": parts, "time_outs": truncated & ~terminated}
+        ids = torch.nonzero(done).flatten()
+        if len(ids):
+            info["final_obs"] = {k: v[ids].clone() for k, v in self._obs.items()}
+            info["final_ids"] = ids
+            self._reset_ids(ids)
+            state = self.read_state()
+            self._obs = self._observe(state)
+        self._state = state
+        return self._obs, rew, terminated, truncated, info

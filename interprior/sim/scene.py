@@ -1,0 +1,226 @@
+"""Scene builder: embodiment + one rigid object + floor as one ``mujoco.MjSpec`` (never XML string surgery).
+
+Physics follows the paper's Table A where MuJoCo has the same knob: physics Δt = 1/60 s, 2 substeps per 30 Hz
+control step, object friction 0.9, object density 200 kg/m^3.  (Position/velocity solver iterations, contact
+and rest offsets are PhysX concepts; MuJoCo's Newton solver converges in ~5 iterations here, measurements.md §3.)
+
+**Contact filtering** (contacts are ~80 % of the step cost): collision bits give three groups, robot (bit 1),
+object (bit 2) and floor (bit 4).  Robot geoms collide with the object and the floor but not with each other
+(``self_collision=False``, the default; with True MuJoCo still drops parent-child pairs); object-floor collides.
+Visual-only geoms (contype = conaffinity = 0) stay non-colliding.
+
+**Per-body object contact** ``C_t``: one MuJoCo ``contact`` sensor per embodiment body with the object body as the
+second body (data = "found"), so floor contacts never count; read from ``sensordata`` at ``contact_adr``.
+
+Frames: world z-up, metres; the object body frame is the object asset's frame (the frame of its SDF grid and of
+the reference ``object.pos/quat``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from interprior.geometry.sdf import SdfGrid
+
+ROBOT_BIT, OBJECT_BIT, FLOOR_BIT = 1, 2, 4
+OBJECT_BODY = "object"
+FLOOR_GEOM = "floor"
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Simulation settings (paper Table A defaults)."""
+
+    timestep: float = 1.0 / 60.0  # s, physics step
+    substeps: int = 2  # physics steps per control step (control at 1 / (timestep * substeps) = 30 Hz)
+    object_friction: float = 0.9
+    floor_friction: float = 0.9
+    object_density: float = 200.0  # kg/m^3
+    self_collision: bool = False
+    iterations: int = 20  # Newton iterations cap (converges in ~5)
+    ls_iterations: int = 20
+    integrator: str = "implicitfast"
+    contact_sensors: bool = True
+    floor_size: float = 50.0  # m, half extent of the floor plane
+
+    @property
+    def control_dt(self) -> float:
+        return self.timestep * self.substeps
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class BoxObject:
+    """A primitive box object (benchmarks, tests, demos): half extents (3,) m, object frame = box centre."""
+
+    half_extents: tuple[float, float, float] = (0.2, 0.2, 0.2)
+    name: str = "box"
+
+    def sdf_grid(self, resolution: int = 32, pad: float = 0.1) -> SdfGrid:
+        """Exact box signed distance (m, negative inside) sampled on a padded grid in the object frame."""
+        h = np.asarray(self.half_extents, dtype=np.float64)
+        lo, hi = -h - pad, h + pad
+        axes = [np.linspace(lo[a], hi[a], resolution) for a in range(3)]
+        p = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+        q = np.abs(p) - h
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+        inside = np.minimum(q.max(axis=-1), 0.0)
+        spacing = (hi - lo) / (resolution - 1)
+        return SdfGrid(origin=lo, spacing=spacing, values=(outside + inside).astype(np.float16))
+
+
+@dataclass
+class Scene:
+    """A compiled scene and the index tables the backend and env need (all numpy int arrays)."""
+
+    spec: object  # mujoco.MjSpec
+    model: object  # mujoco.MjModel
+    config: SceneConfig
+    body_names: list[str]
+    body_ids: np.ndarray  # (B,) model body ids in embodiment order
+    object_body_id: int
+    object_qpos_adr: int  # 7 entries: pos (3), quat wxyz (4)
+    object_dof_adr: int  # 6 entries: lin vel (3), ang vel (3), world frame
+    root_qpos_adr: int
+    root_dof_adr: int
+    actuator_qpos_adr: np.ndarray  # (nu,) qpos address of each actuator's joint
+    actuator_dof_adr: np.ndarray  # (nu,)
+    contact_adr: np.ndarray | None  # (B,) sensordata address of each body's object-contact sensor
+    sdf: SdfGrid | None = None
+    object_name: str = ""
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def num_bodies(self) -> int:
+        return len(self.body_names)
+
+
+def _collision_geoms(body):
+    return [g for g in body.geoms if g.contype != 0 or g.conaffinity != 0]
+
+
+def _set_robot_bits(spec, robot_body_names: set[str], self_collision: bool) -> None:
+    for b in spec.bodies:
+        if b.name not in robot_body_names:
+            continue
+        for g in _collision_geoms(b):
+            g.contype = ROBOT_BIT
+            g.conaffinity = OBJECT_BIT | FLOOR_BIT | (ROBOT_BIT if self_collision else 0)
+
+
+def add_floor(spec, cfg: SceneConfig) -> None:
+    import mujoco
+
+    g = spec.worldbody.add_geom(name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE,
+                                size=[cfg.floor_size, cfg.floor_size, 0.1])
+    g.friction = [cfg.floor_friction, 0.005, 0.0001]
+    g.contype, g.conaffinity = FLOOR_BIT, ROBOT_BIT | OBJECT_BIT
+
+
+def add_box_object(spec, box: BoxObject, cfg: SceneConfig, pos=(1.0, 0.0, 0.5)):
+    """A free box body named ``object`` with density ``cfg.object_density``."""
+    import mujoco
+
+    body = spec.worldbody.add_body(name=OBJECT_BODY, pos=list(pos))
+    body.add_freejoint(name="object_root")
+    g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(box.half_extents), density=cfg.object_density)
+    g.friction = [cfg.object_friction, 0.005, 0.0001]
+    return body
+
+
+def _set_object_bits(spec) -> None:
+    for g in _collision_geoms(spec.body(OBJECT_BODY)):
+        g.contype, g.conaffinity = OBJECT_BIT, ROBOT_BIT | FLOOR_BIT
+
+
+def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = SceneConfig(), sdf: SdfGrid | None = None,
+                meta: dict | None = None) -> Scene:
+    """Build and compile the scene.
+
+    Args:
+      robot_spec: the embodiment's ``mujoco.MjSpec`` (free root joint, no floor), e.g. from
+        ``get_embodiment(name).build_spec()``; it is modified in place.
+      body_names: the embodiment's bodies in observation order (52 for the humanoid, 39 for ``g1_39``).
+      obj: a :class:`BoxObject`, an object asset (put into the spec with
+        ``interprior.assets_pipeline.add_object_body(spec, asset, name="object", density, friction)``), or None
+        (no object: tests of the robot alone).
+      sdf: the object's SDF grid (object frame); a box computes its own exact grid when None.
+    """
+    import mujoco
+
+    spec = robot_spec
+    robot_bodies = {b.name for b in spec.bodies if b.name != "world"}
+    missing = [n for n in body_names if n not in robot_bodies]
+    if missing:
+        raise KeyError(f"embodiment spec lacks bodies {missing[:5]}")
+    spec.option.timestep = cfg.timestep
+    spec.option.iterations = cfg.iterations
+    spec.option.ls_iterations = cfg.ls_iterations
+    spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{cfg.integrator.upper()}")
+    _set_robot_bits(spec, robot_bodies, cfg.self_collision)
+    add_floor(spec, cfg)
+    name = ""
+    if isinstance(obj, BoxObject):
+        add_box_object(spec, obj, cfg)
+        sdf = sdf if sdf is not None else obj.sdf_grid()
+        name = obj.name
+    elif obj is not None:
+        from interprior.assets_pipeline import add_object_body
+
+        add_object_body(spec, obj, OBJECT_BODY, density=cfg.object_density, friction=cfg.object_friction, free=True)
+        sdf = sdf if sdf is not None else getattr(obj, "sdf", None)
+        name = getattr(obj, "object_id", getattr(obj, "name", "object"))
+    has_obj = obj is not None
+    if has_obj:
+        _set_object_bits(spec)
+        if cfg.contact_sensors:
+            for bn in body_names:
+                s = spec.add_sensor(name=f"objcontact_{bn}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                                    objtype=mujoco.mjtObj.mjOBJ_BODY, objname=bn, reftype=mujoco.mjtObj.mjOBJ_BODY,
+                                    refname=OBJECT_BODY)
+                s.intprm = [1, 0, 1]  # data = found (bit 0), reduce none, num 1
+    # CoM randomisation moves ipos away from the body frame: keep MuJoCo from compiling these bodies as "simple"
+    spec.body(body_names[0]).simple = 0
+    if has_obj:
+        spec.body(OBJECT_BODY).simple = 0
+    # keyframes of the robot alone no longer match nq once the object is added
+    for k in list(spec.keys):
+        spec.delete(k)
+    model = spec.compile()
+    body_ids = np.array([model.body(n).id for n in body_names], dtype=np.int64)
+    root_jnt = model.body_jntadr[body_ids[0]]
+    if model.jnt_type[root_jnt] != mujoco.mjtJoint.mjJNT_FREE:
+        raise ValueError(f"body {body_names[0]!r} must carry the free root joint")
+    act_j = model.actuator_trnid[:, 0]
+    contact_adr = None
+    if has_obj and cfg.contact_sensors:
+        contact_adr = np.array([model.sensor(f"objcontact_{bn}").adr[0] for bn in body_names], dtype=np.int64)
+    obj_id = model.body(OBJECT_BODY).id if has_obj else -1
+    obj_j = model.body_jntadr[obj_id] if has_obj else -1
+    return Scene(
+        spec=spec, model=model, config=cfg, body_names=list(body_names), body_ids=body_ids, object_body_id=obj_id,
+        object_qpos_adr=int(model.jnt_qposadr[obj_j]) if has_obj else -1,
+        object_dof_adr=int(model.jnt_dofadr[obj_j]) if has_obj else -1,
+        root_qpos_adr=int(model.jnt_qposadr[root_jnt]), root_dof_adr=int(model.jnt_dofadr[root_jnt]),
+        actuator_qpos_adr=model.jnt_qposadr[act_j].astype(np.int64), actuator_dof_adr=model.jnt_dofadr[act_j].astype(np.int64),
+        contact_adr=contact_adr, sdf=sdf, object_name=name, meta=dict(meta or {}),
+    )
+
+
+def build_embodiment_scene(embodiment: str, obj=None, cfg: SceneConfig = SceneConfig(), sdf: SdfGrid | None = None,
+                           betas=None) -> Scene:
+    """:func:`build_scene` for a registered embodiment (``interprior.embodiments.get_embodiment``)."""
+    from interprior.embodiments import get_embodiment
+
+    emb = get_embodiment(embodiment)
+    spec = emb.build_spec(betas=betas) if betas is not None else emb.build_spec()
+    meta = {"embodiment": emb.name, "hand_bodies": list(getattr(emb, "hand_bodies", []) or []),
+            "key_bodies": list(getattr(emb, "key_bodies", []) or []),
+            "contact_bodies": list(getattr(emb, "contact_bodies", []) or []),
+            "fingertip_bodies": list(getattr(emb, "fingertip_bodies", []) or []),
+            "parents": np.asarray(emb.parents).tolist()}
+    return build_scene(spec, list(emb.body_names), obj, cfg, sdf, meta)

@@ -1,0 +1,206 @@
+"""Scene, backend, control, playback and vector env on real models (G1, SMPL-X humanoid) and a real reference."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from interprior.geometry import rotations as R
+from interprior.sim import rewards as RW
+from interprior.sim.backend import MujocoCBackend, make_backend
+from interprior.sim.control import action_map_for, expmap_to_hinge_angles, pd_torque
+from interprior.sim.env import EnvConfig, HoiVecEnv
+from interprior.sim.perturbations import G1_TABLE_D, ImpulseConfig, sample_dynamics
+from interprior.sim.playback import kinematic_playback, sequence_from_states, simulated_states
+from interprior.sim.reset import MotionLibrary
+from interprior.sim.scene import BoxObject, build_embodiment_scene
+from tests.conftest import fixture_path
+
+BOX = BoxObject((0.2, 0.2, 0.2))
+
+
+@pytest.fixture(scope="module")
+def g1_scene():
+    return build_embodiment_scene("g1_39", BOX)
+
+
+@pytest.fixture(scope="module")
+def humanoid_scene():
+    return build_embodiment_scene("smplx_humanoid", BoxObject((0.4, 0.3, 0.35)))
+
+
+@pytest.fixture(scope="module")
+def real_sequence():
+    from datasets.common import ConvertOptions
+    from datasets.intermimic import convert_tensor, load_tensor
+
+    p = fixture_path("intermimic", "OMOMO_retarget", "sub2_largetable_000.pt")
+    return convert_tensor(load_tensor(p), p, ConvertOptions(), None, sequence_id="retarget_largetable").sequences[0]
+
+
+def standing_qpos(scene, n: int, box_x: float = 1.5) -> np.ndarray:
+    """The G1's published stand pose (root 0.79 m) with the box resting ``box_x`` m in front."""
+    from interprior.embodiments import g1_constants as C
+
+    q = np.tile(scene.model.qpos0, (n, 1))
+    q[:, scene.root_qpos_adr + 2] = C.STAND_ROOT_HEIGHT
+    q[:, scene.actuator_qpos_adr] = [C.STAND_JOINT_POS.get(j, 0.0) for j in C.JOINT_NAMES]
+    q[:, scene.object_qpos_adr:scene.object_qpos_adr + 3] = [box_x, 0.0, 0.2]
+    return q
+
+
+def test_scene_tables_and_contact_filtering(g1_scene, humanoid_scene):
+    for sc, b, nu in ((g1_scene, 39, 29), (humanoid_scene, 52, 153)):
+        m = sc.model
+        assert sc.num_bodies == b and m.nu == nu and len(sc.contact_adr) == b
+        assert m.opt.timestep == pytest.approx(1 / 60) and sc.config.control_dt == pytest.approx(1 / 30)
+        robot = np.isin(m.geom_bodyid, sc.body_ids) & (m.geom_contype > 0)
+        # robot geoms never collide with each other, but do with the object and the floor
+        ct, ca = m.geom_contype[robot], m.geom_conaffinity[robot]
+        assert not np.any((ct[:, None] & ca[None, :]) | (ca[:, None] & ct[None, :]))
+        obj = m.geom_bodyid == sc.object_body_id
+        assert np.all((ct & m.geom_conaffinity[obj][0]) > 0)
+    # a box of density 200 and 0.4 m sides weighs 12.8 kg
+    assert g1_scene.model.body_mass[g1_scene.object_body_id] == pytest.approx(200 * 0.4**3)
+
+
+def test_dropped_object_rests_stably(g1_scene):
+    be = MujocoCBackend(g1_scene, 2, nthread=1)
+    q = standing_qpos(g1_scene, 2, box_x=3.0)
+    q[:, g1_scene.object_qpos_adr + 2] = [0.6, 1.0]  # dropped from 0.4 m and 0.8 m above resting height
+    be.set_state([0, 1], q, np.zeros((2, g1_scene.model.nv)))
+    hold = q[:, g1_scene.actuator_qpos_adr]
+    oa, od = g1_scene.object_qpos_adr, g1_scene.object_dof_adr
+    for _ in range(60):  # 2 s
+        be.step(hold)
+    z1 = be.fields()["qpos"][:, oa + 2].copy()
+    for _ in range(60):
+        be.step(hold)
+    f = be.fields()
+    np.testing.assert_allclose(f["qpos"][:, oa + 2], 0.2, atol=5e-3)  # resting on its face
+    np.testing.assert_allclose(f["qpos"][:, oa + 2], z1, atol=1e-4)  # not sinking or jittering
+    assert np.abs(f["qvel"][:, od:od + 6]).max() < 1e-2
+    up = R.quat_rotate(f["qpos"][:, oa + 3:oa + 7], np.array([0.0, 0.0, 1.0]))
+    assert np.all(up[:, 2] > math.cos(0.01))  # still flat: a straight drop does not tip it
+
+
+def test_perturbation_changes_state(g1_scene):
+    be = make_backend(g1_scene, 2, "cpu", nthread=1)
+    q = standing_qpos(g1_scene, 2)
+    be.set_state([0, 1], q, np.zeros((2, g1_scene.model.nv)))
+    be.add_velocity([0], g1_scene.object_dof_adr, np.array([[1.0, 0.0, 0.0]]))
+    be.add_velocity([0], g1_scene.root_dof_adr, np.array([[0.0, 0.5, 0.0]]))
+    be.step(q[:, g1_scene.actuator_qpos_adr])
+    f = be.fields()
+    oa, ra = g1_scene.object_qpos_adr, g1_scene.root_qpos_adr
+    dx = f["qpos"][0, oa] - f["qpos"][1, oa]
+    assert 0.02 < dx < 1.0 / 30 + 1e-3  # pushed 1 m/s for one 1/30 s control step, friction slows it
+    assert f["qpos"][0, ra + 1] - f["qpos"][1, ra + 1] > 0.005
+
+
+def test_dynamics_randomisation_is_per_simulation(g1_scene):
+    be = MujocoCBackend(g1_scene, 3, nthread=1)
+    p = sample_dynamics(3, G1_TABLE_D, torch.Generator().manual_seed(0))
+    be.apply_dynamics(p)
+    root = g1_scene.body_ids[0]
+    mass = be.batch.expanded("body_mass")
+    np.testing.assert_allclose(mass[:, root], g1_scene.model.body_mass[root] + p["base_mass_offset"].numpy(), rtol=1e-6)
+    fr = be.batch.expanded("geom_friction")[:, g1_scene.model.geom_bodyid == g1_scene.object_body_id, 0]
+    np.testing.assert_allclose(fr[:, 0], p["friction"].numpy(), rtol=1e-6)
+
+
+def test_pd_control_matches_reference_law(g1_scene):
+    m = g1_scene.model
+    be = MujocoCBackend(g1_scene, 1, nthread=1)
+    rng = np.random.default_rng(0)
+    q = standing_qpos(g1_scene, 1)
+    v = np.zeros((1, m.nv))
+    v[0, g1_scene.actuator_dof_adr] = rng.normal(0, 0.5, m.nu)
+    be.set_state([0], q, v)
+    target = q[:, g1_scene.actuator_qpos_adr] + rng.normal(0, 0.2, (1, m.nu))
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = q[0], v[0], target[0]
+    mujoco.mj_forward(m, d)
+    kp, kd = m.actuator_gainprm[:, 0], -m.actuator_biasprm[:, 2]
+    lim = m.jnt_actfrcrange[m.actuator_trnid[:, 0], 1]
+    want = pd_torque(target[0], q[0, g1_scene.actuator_qpos_adr], v[0, g1_scene.actuator_dof_adr], kp, kd, lim)
+    np.testing.assert_allclose(d.qfrc_actuator[g1_scene.actuator_dof_adr], want, rtol=1e-6, atol=1e-6)
+
+
+def test_expmap_targets_reproduce_the_rotation_in_mujoco(humanoid_scene):
+    sc, m = humanoid_scene, humanoid_scene.model
+    rng = np.random.default_rng(1)
+    aa = rng.normal(0, 0.6, (51, 3))
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[sc.actuator_qpos_adr] = expmap_to_hinge_angles(aa)
+    mujoco.mj_kinematics(m, d)
+    parents = np.asarray(sc.meta["parents"])
+    xq = d.xquat[sc.body_ids]
+    local = R.quat_mul(R.quat_conjugate(xq[parents[1:]]), xq[1:])
+    err = R.quat_angle_between(local, R.axis_angle_to_quat(aa))
+    assert err.max() < 1e-6
+    # also equal to scipy's intrinsic XYZ decomposition
+    np.testing.assert_allclose(expmap_to_hinge_angles(aa).reshape(51, 3),
+                               R.quat_to_euler(R.axis_angle_to_quat(aa), "XYZ"), atol=1e-9)
+    amap = action_map_for(sc, "expmap")
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]  # finger hinges are limited
+    np.testing.assert_allclose(amap(torch.as_tensor(aa[None], dtype=torch.float32)).numpy()[0],
+                               np.clip(expmap_to_hinge_angles(aa), lo, hi), atol=1e-5)
+
+
+def test_kinematic_playback_of_real_reference_is_near_maximal(humanoid_scene, real_sequence):
+    res = kinematic_playback(humanoid_scene, real_sequence, dof_format="body_quat")
+    assert res.obs_shape == (real_sequence.num_frames, 52, 3)
+    assert res.body_rot_error_rad < 1e-4  # rotations are reproduced exactly
+    # positions differ only by the bone lengths of the beta = 0 humanoid vs the subject (a few cm)
+    assert res.body_pos_error_m < 0.06 and res.obj_pos_error_m < 1e-5
+    assert res.reward.min() > 0.9
+    # control: the same frames scored against a reference 20 frames later lose clearly
+    lib = MotionLibrary.from_sequences([real_sequence], humanoid_scene, "body_quat")
+    sim = simulated_states(humanoid_scene, lib.qpos[:-20], lib.qvel[:-20])
+    ref = lib.state.index(slice(20, None))
+    sim.contact = (lib.labels[20:] > 0).float()
+    lagged = RW.tracking_reward(sim, ref, lib.labels[20:], torch.zeros(52, dtype=torch.bool))["track"]
+    assert lagged.mean() < res.reward.mean() - 0.2
+
+
+def g1_reference(scene, frames: int = 40):
+    """A physically recorded G1 reference: the robot holds its pose next to the resting box."""
+    be = MujocoCBackend(scene, 1, nthread=1)
+    q = standing_qpos(scene, 1)
+    be.set_state([0], q, np.zeros((1, scene.model.nv)))
+    qs, vs = [], []
+    for _ in range(frames):
+        be.step(q[:, scene.actuator_qpos_adr])
+        qs.append(be.fields()["qpos"][0].copy())
+        vs.append(be.fields()["qvel"][0].copy())
+    qs, vs = np.array(qs), np.array(vs)
+    st = simulated_states(scene, qs, vs)
+    return sequence_from_states("g1_hold", st, 30.0, dof_pos=qs[:, scene.actuator_qpos_adr], embodiment="g1_39")
+
+
+@pytest.mark.parametrize("task", ["random", "snapshot"])
+def test_env_g1_reset_step_and_shapes(g1_scene, task):
+    seq = g1_reference(g1_scene)
+    lib = MotionLibrary.from_sequences([seq], g1_scene, "hinge")
+    cfg = EnvConfig(num_envs=4, task=task, nthread=1, impulses=ImpulseConfig(prob=0.5))
+    amap = action_map_for(g1_scene, "joint", offset=lib.qpos[0, g1_scene.actuator_qpos_adr])
+    env = HoiVecEnv(g1_scene, lib, cfg, amap)
+    obs, _ = env.reset(seed=3)
+    assert obs["obs"].shape == (4, 39 * 20 + 15) and obs["goal"].shape == (4, 5, 19 * 39 + 14)
+    total = torch.zeros(4)
+    for _ in range(40):
+        obs, rew, term, trunc, info = env.step(torch.zeros(4, 29))
+        assert torch.isfinite(rew).all() and torch.isfinite(obs["obs"]).all()
+        total += rew
+    assert (env.episode_length_buf < 40).all()  # every env reached the end of the 40-frame clip and was reset
+    assert "final_obs" in info or (rew > -30).all()
+    # holding the reference pose tracks it well (rewards near 1 except for pushes / terminations)
+    assert info["reward_terms"]["track"].max() > 0.5
+    if task == "snapshot":  # short-horizon previews carry no information
+        assert obs["goal"][:, :4, : 12 * 39].abs().sum() == 0
