@@ -1,0 +1,74 @@
+"""The shared tail of every SMPL-family converter: source-frame parameters -> one canonical sequence.
+
+Order of operations (formats.md §7): axis change ``G`` of the source (SMPL parameters rotated about the pelvis
+J0, §7.2), forward kinematics onto the 52 humanoid bodies, object pose change, floor shift (rule recorded), and
+the optional heading canonicalisation — the last two are one rigid world change applied to bodies, object and
+SMPL parameters alike.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from interprior.body_models.skeleton import INTERMIMIC_BODY_NAMES
+from interprior.geometry import rotations as R
+from interprior.reference.schema import ObjectMesh, Sequence, SequenceMeta
+
+from .assemble import heading_transform, make_sequence, rigid_transform
+from .body import humanoid_bodies, transform_params
+from .common import ConvertOptions, joint_floor_height, object_min_z
+
+FOOT_BODIES = tuple(INTERMIMIC_BODY_NAMES.index(n) for n in ("L_Ankle", "L_Toe", "R_Ankle", "R_Toe"))
+
+
+def smpl_sequence(
+    *,
+    sequence_id: str,
+    meta: SequenceMeta,
+    model_type: str,
+    pose: np.ndarray,
+    trans: np.ndarray,
+    betas: np.ndarray,
+    rest: np.ndarray,
+    skeleton_kind: str,
+    G: np.ndarray,
+    mesh: ObjectMesh,
+    obj_pos: np.ndarray,
+    obj_rot: np.ndarray,
+    options: ConvertOptions,
+    floor: str = "feet+object",
+) -> Sequence:
+    """Canonical sequence from source-frame SMPL parameters and object poses.
+
+    ``pose`` (T, J, 3) axis-angle and ``trans`` (T, 3) m in the source frame; ``rest`` (J, 3) m rest joints of the
+    model (row 0 = J0); ``obj_pos`` (T, 3) m / ``obj_rot`` (T, 3, 3): pose of the *source-frame* centred mesh
+    (``mesh`` is that mesh after ``G``); ``floor`` is "feet+object" (joint rule, see ``joint_floor_height``) or
+    "source" (the source floor is already z = 0 after ``G``).
+    """
+    G = np.asarray(G, dtype=np.float64)
+    j0 = np.asarray(rest[0], dtype=np.float64)
+    pose_w, trans_w = transform_params(pose, trans, j0, G, np.zeros(3))
+    bodies = humanoid_bodies(model_type, pose_w, trans_w, rest)
+    pos_o = obj_pos @ G.T
+    quat_o = R.matrix_to_quat(G @ obj_rot @ G.T)
+
+    extra = dict(meta.extra)
+    if floor == "source":
+        z_floor, rule = 0.0, "source"
+    else:
+        z_floor, rule = joint_floor_height(bodies.body_pos[:, FOOT_BODIES, 2], object_min_z(mesh, pos_o, quat_o))
+    extra["floor_rule"] = rule
+    extra["floor_shift_m"] = float(-z_floor)
+    G2, d2 = np.eye(3), np.array([0.0, 0.0, -z_floor])
+    if options.canonicalize_heading:
+        Gh, dh = heading_transform(bodies.body_quat[0, 0], bodies.body_pos[0, 0] + d2)
+        G2, d2 = Gh, Gh @ d2 + dh
+        extra["heading_canonicalized"] = 1
+    body_pos, body_quat = rigid_transform(G2, d2, bodies.body_pos, bodies.body_quat)
+    pos_o, quat_o = rigid_transform(G2, d2, pos_o, quat_o)
+    pose_f, trans_f = transform_params(pose_w, trans_w, j0, G2, d2)
+    extra["skeleton_kind"] = skeleton_kind
+    extra["smpl_model"] = model_type
+    meta.extra = extra
+    return make_sequence(sequence_id, meta, body_pos, body_quat, pos_o, quat_o,
+                         smpl_pose=pose_f, smpl_trans=trans_f, betas=betas)
