@@ -1,0 +1,60 @@
+"""Compiled rigid-FK kernel (numba). Imported lazily by :mod:`interprior.body_models.kinematics`.
+
+One pass per frame over the joints in index order (parents precede children), axis-angle -> quaternion inline,
+no temporaries. Arrays: ``a`` (T, J, 3) local axis-angle [rad]; ``off`` (J, 3) parent-relative rest offsets [m]
+(row 0 absolute); ``parents`` (J,) int64; ``trans`` (T, 3) [m]; outputs ``P`` (T, J, 3) [m] and ``Q`` (T, J, 4)
+wxyz global rotations.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, fastmath=True, nogil=True)
+def fk_kernel(a, off, parents, trans, P, Q):  # pragma: no cover - compiled
+    n = a.shape[0]
+    J = a.shape[1]
+    for t in range(n):
+        for j in range(J):
+            x = a[t, j, 0]
+            y = a[t, j, 1]
+            z = a[t, j, 2]
+            ang = np.sqrt(x * x + y * y + z * z)
+            h = 0.5 * ang
+            if ang < 1e-4:
+                k = 0.5 - ang * ang / 48.0
+            else:
+                k = np.sin(h) / ang
+            bw = np.cos(h)
+            bx = x * k
+            by = y * k
+            bz = z * k
+            p = parents[j]
+            if p < 0:
+                Q[t, j, 0] = bw
+                Q[t, j, 1] = bx
+                Q[t, j, 2] = by
+                Q[t, j, 3] = bz
+                P[t, j, 0] = off[j, 0] + trans[t, 0]
+                P[t, j, 1] = off[j, 1] + trans[t, 1]
+                P[t, j, 2] = off[j, 2] + trans[t, 2]
+            else:
+                aw = Q[t, p, 0]
+                ax = Q[t, p, 1]
+                ay = Q[t, p, 2]
+                az = Q[t, p, 3]
+                Q[t, j, 0] = aw * bw - ax * bx - ay * by - az * bz
+                Q[t, j, 1] = aw * bx + ax * bw + ay * bz - az * by
+                Q[t, j, 2] = aw * by - ax * bz + ay * bw + az * bx
+                Q[t, j, 3] = aw * bz + ax * by - ay * bx + az * bw
+                vx = off[j, 0]
+                vy = off[j, 1]
+                vz = off[j, 2]
+                tx = 2.0 * (ay * vz - az * vy)
+                ty = 2.0 * (az * vx - ax * vz)
+                tz = 2.0 * (ax * vy - ay * vx)
+                P[t, j, 0] = P[t, p, 0] + vx + aw * tx + (ay * tz - az * ty)
+                P[t, j, 1] = P[t, p, 1] + vy + aw * ty + (az * tx - ax * tz)
+                P[t, j, 2] = P[t, p, 2] + vz + aw * tz + (ax * ty - ay * tx)
