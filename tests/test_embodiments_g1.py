@@ -7,8 +7,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
 from conftest import fixture_path
+
 from interprior.embodiments import g1_constants as C
 from interprior.embodiments import get_embodiment
 from interprior.embodiments.g1 import body_ids, build_g1_spec, find_official_g1, load_official_g1
@@ -33,7 +33,7 @@ def test_fk_matches_official_at_1000_random_configurations(official, builtin):
     rng = np.random.default_rng(0)
     n = 1000
     names = C.BODY_NAMES_29
-    lo, hi = np.array([l.range for l in C.LINKS[1:]]).T
+    lo, hi = np.array([link.range for link in C.LINKS[1:]]).T
     q = rng.uniform(lo, hi, size=(n, 29))
     root_pos = rng.uniform(-1, 1, size=(n, 3))
     root_quat = R.quat_normalize(rng.normal(size=(n, 4)))
@@ -93,7 +93,7 @@ def test_pd_recipe_matches_hand_computed_motor_physics(builtin):
 
 
 def test_left_right_figures_are_mirror_images():
-    links = {l.name: l for l in C.LINKS}
+    links = {link.name: link for link in C.LINKS}
     for name, left in links.items():
         if not name.startswith("left_"):
             continue
@@ -139,7 +139,7 @@ def test_39_body_variant_order_and_fixed_link_positions(official):
     rng = np.random.default_rng(1)
     do, db = mujoco.MjData(official), mujoco.MjData(m)
     adr_o, adr_b = _joint_qpos_adr(official, C.JOINT_NAMES), _joint_qpos_adr(m, C.JOINT_NAMES)
-    lo, hi = np.array([l.range for l in C.LINKS[1:]]).T
+    lo, hi = np.array([link.range for link in C.LINKS[1:]]).T
     # offsets of the merged rubber-hand / head meshes as written in the official file (mesh geom_pos is recentred
     # by the compiler, so read them from the spec)
     ospec = mujoco.MjSpec.from_file(str(fixture_path("g1", "g1.xml")))

@@ -7,8 +7,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
 from conftest import fixture_path
+
 from interprior.embodiments import get_embodiment
 from interprior.embodiments import humanoid_shape as HS
 from interprior.embodiments.smplx_humanoid import BODY_NAMES, PARENTS, build_humanoid_spec, humanoid_skeleton

@@ -40,12 +40,16 @@ def test_record_is_consistent_with_its_compiled_model(name):
 
 
 def test_key_bodies_follow_intermimic_mapping():
-    """InterMimic's G1 keyBodies ↔ SMPL-X keyIndex (embodiments.md §3.5): the humanoid's key bodies pair up with
-    the G1's in the same order (hip↔hip_yaw, ..., head↔mid360)."""
+    """InterMimic's G1 keyBodies ↔ SMPL-X keyIndex (embodiments.md §3.5): the G1 tracks, in order, the humanoid's
+    key bodies except the fingertips (the G1 has no dexterous hands) plus the pelvis root."""
+    from interprior.embodiments.g1_constants import INTERMIMIC_KEY_BODY_MAP
+
     h, g = get_embodiment("smplx_humanoid"), get_embodiment("g1_39")
-    pairs = dict(zip(h.key_bodies, [*g.key_bodies[1:8], g.key_bodies[8], *g.key_bodies[9:]]))
-    assert h.key_bodies[:3] == ("L_Hip", "L_Knee", "L_Ankle") and h.key_bodies[7] == "Head"
-    assert pairs["L_Hip"] == "left_hip_yaw_link" and pairs["Head"] == "mid360_link"
+    assert len(h.key_bodies) == 20 and set(h.fingertip_bodies) >= {b for b in h.key_bodies if b.endswith("3")}
+    body_keys = [b for b in h.key_bodies if b not in h.fingertip_bodies]
+    assert list(INTERMIMIC_KEY_BODY_MAP)[1:] == body_keys
+    assert g.key_bodies == tuple(INTERMIMIC_KEY_BODY_MAP.values())
+    assert INTERMIMIC_KEY_BODY_MAP["Head"] == "mid360_link" and "mid360_link" not in get_embodiment("g1").key_bodies
     assert len(h.fingertip_bodies) == 10 and all(b.endswith("3") for b in h.fingertip_bodies)
 
 

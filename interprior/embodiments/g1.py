@@ -172,7 +172,7 @@ def body_ids(model, names) -> np.ndarray:
     import mujoco
 
     ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names]
-    missing = [n for n, i in zip(names, ids) if i < 0]
+    missing = [n for n, i in zip(names, ids, strict=True) if i < 0]
     if missing:
         raise KeyError(f"model has no bodies {missing}")
     return np.asarray(ids, dtype=np.int64)

@@ -288,14 +288,17 @@ COLLISION_PRIMITIVES: tuple[Primitive, ...] = (
 # fmt: on
 
 # ------------------------------------------------------------------------------------------ named bodies
-# Tracking key bodies: the InterMimic G1 keyBodies that exist without the dexterous hands (embodiments.md §3.5);
-# mid360_link (for Head) needs the 39-body variant.
-KEY_BODIES_29 = (
-    "pelvis", "left_hip_yaw_link", "left_knee_link", "left_ankle_roll_link", "right_hip_yaw_link", "right_knee_link",
-    "right_ankle_roll_link", "torso_link", "left_shoulder_yaw_link", "left_elbow_link", "left_wrist_yaw_link",
-    "right_shoulder_yaw_link", "right_elbow_link", "right_wrist_yaw_link",
-)  # fmt: skip
-KEY_BODIES_39 = KEY_BODIES_29[:8] + ("mid360_link",) + KEY_BODIES_29[8:]
+# InterMimic's G1 keyBodies and the SMPL-X humanoid body each tracks (omomo_g1_29dof_with_hand.yaml keyIndex,
+# embodiments.md §3.5), without the dexterous-hand fingertips; mid360_link needs the 39-body variant.
+INTERMIMIC_KEY_BODY_MAP: dict[str, str] = {
+    "Pelvis": "pelvis", "L_Hip": "left_hip_yaw_link", "L_Knee": "left_knee_link", "L_Ankle": "left_ankle_roll_link",
+    "R_Hip": "right_hip_yaw_link", "R_Knee": "right_knee_link", "R_Ankle": "right_ankle_roll_link",
+    "Torso": "torso_link", "Head": "mid360_link", "L_Shoulder": "left_shoulder_yaw_link",
+    "L_Elbow": "left_elbow_link", "L_Wrist": "left_wrist_yaw_link", "R_Shoulder": "right_shoulder_yaw_link",
+    "R_Elbow": "right_elbow_link", "R_Wrist": "right_wrist_yaw_link",
+}  # fmt: skip
+KEY_BODIES_39 = tuple(INTERMIMIC_KEY_BODY_MAP.values())
+KEY_BODIES_29 = tuple(b for b in KEY_BODIES_39 if b != "mid360_link")
 HAND_BODIES = ("left_wrist_yaw_link", "right_wrist_yaw_link")  # carry the hand collision boxes (also in g1_39,
 # whose *_rubber_hand bodies are geometry-free markers at the palm)
 FOOT_BODIES = ("left_ankle_roll_link", "right_ankle_roll_link")

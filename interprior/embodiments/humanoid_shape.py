@@ -158,7 +158,7 @@ def _box(i: int, name: str, joints: np.ndarray, children: list[list[int]]) -> tu
 
 def _finish(prims: list[Primitive], joints: np.ndarray, total_mass: float) -> BodyShape:
     masses = mass_fractions() * total_mass
-    prims = [Primitive(p.kind, p.size, float(m), p.pos, p.fromto) for p, m in zip(prims, masses)]
+    prims = [Primitive(p.kind, p.size, float(m), p.pos, p.fromto) for p, m in zip(prims, masses, strict=True)]
     lowest = min(joints[i][2] + p.lowest_z() for i, p in enumerate(prims))
     return BodyShape(primitives=tuple(prims), standing_height=float(-lowest), total_mass=float(total_mass))
 

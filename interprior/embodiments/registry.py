@@ -9,8 +9,8 @@ only: free root, no floor).  ``to_reference()`` gives the ``schema.Embodiment`` 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -159,7 +159,8 @@ def _parents_from_names(body_names, parent_of: dict) -> np.ndarray:
 
 def _g1_factory(fixed_links: bool) -> Callable[[], EmbodimentSpec]:
     def make() -> EmbodimentSpec:
-        from interprior.embodiments import g1, g1_constants as C
+        from interprior.embodiments import g1
+        from interprior.embodiments import g1_constants as C
 
         names = C.BODY_NAMES_39 if fixed_links else C.BODY_NAMES_29
         parent_of = {link.name: link.parent for link in C.LINKS} | {f.name: f.parent for f in C.FIXED_LINKS}
