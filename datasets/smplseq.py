@@ -43,7 +43,8 @@ def smpl_sequence(
     ``pose`` (T, J, 3) axis-angle and ``trans`` (T, 3) m in the source frame; ``rest`` (J, 3) m rest joints of the
     model (row 0 = J0); ``obj_pos`` (T, 3) m / ``obj_rot`` (T, 3, 3): pose of the *source-frame* centred mesh
     (``mesh`` is that mesh after ``G``); ``floor`` is "feet+object" (joint rule, see ``joint_floor_height``) or
-    "source" (the source floor is already z = 0 after ``G``).
+    "source" (the source floor is already z = 0 after ``G``). With the mean-shape skeleton the feet alone set the
+    floor: its legs are off by centimetres, and a floor from the (exact) object would sink or lift the person.
     """
     G = np.asarray(G, dtype=np.float64)
     j0 = np.asarray(rest[0], dtype=np.float64)
@@ -55,8 +56,9 @@ def smpl_sequence(
     extra = dict(meta.extra)
     if floor == "source":
         z_floor, rule = 0.0, "source"
-    else:
-        z_floor, rule = joint_floor_height(bodies.body_pos[:, FOOT_BODIES, 2], object_min_z(mesh, pos_o, quat_o))
+    else:  # the object's lowest point is trusted as a floor anchor only with a subject-exact skeleton
+        obj_min = object_min_z(mesh, pos_o, quat_o) if skeleton_kind != "mean_shape" else None
+        z_floor, rule = joint_floor_height(bodies.body_pos[:, FOOT_BODIES, 2], obj_min)
     extra["floor_rule"] = rule
     extra["floor_shift_m"] = float(-z_floor)
     G2, d2 = np.eye(3), np.array([0.0, 0.0, -z_floor])

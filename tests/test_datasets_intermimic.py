@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from interprior.datasets import intermimic as im
 from interprior.datasets.assemble import hinge_angles, hinge_to_local_quats, local_quats
 from interprior.datasets.common import ConvertOptions, SourceItem, posed_vertices
+
 from interprior.errors import InputError
 from interprior.geometry import rotations as R
 from tests.conftest import fixture_path
