@@ -86,6 +86,7 @@ def test_finger_defect_detected_and_new_files_pass():
     names = im.INTERMIMIC_BODY_NAMES
     li, head, lw = names.index("L_Index1"), names.index("Head"), names.index("L_Wrist")
     assert abs(np.linalg.norm(old.body_pos[0, li] - old.body_pos[0, head]) - 0.0252) < 1e-4
+    assert abs(np.linalg.norm(old.body_pos[0, li] - old.body_pos[0, lw]) - 0.7633) < 1e-4
 
 
 def test_finger_defect_refused_or_repaired():
