@@ -377,6 +377,13 @@ class ReferenceFile:
             self._objects = {k: read_object(g[k], k) for k in g.keys()}
         return self._objects
 
+    def object(self, object_id: str) -> S.ObjectMesh | None:
+        """One object's mesh (and extras), or None when the file has no such object."""
+        if self._objects is not None:
+            return self._objects.get(object_id)
+        g = self.h5.get("objects", {})
+        return read_object(g[object_id], object_id) if object_id in g else None
+
     def _group(self, seq_id: str) -> h5py.Group:
         if seq_id not in self._seqs or seq_id.startswith(HIDDEN_PREFIX):
             raise InputError(self.path, f"sequences/{seq_id}", "no such sequence")

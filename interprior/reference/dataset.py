@@ -1,0 +1,196 @@
+"""Training-time access: a whole corpus in contiguous arrays, and a torch ``Dataset`` over fixed-length windows.
+
+:class:`InMemoryCorpus` concatenates every per-frame field of every selected sequence along time into one array
+(``fields["human/body_pos"]`` is ``(N_total, B, 3)``) with a ``starts``/``lengths`` index, so a window is a
+zero-copy slice and a batch of random windows is one vectorised gather.  All sequences must share one
+embodiment (bodies B); pass ``embodiment=`` to pick one from a mixed file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.utils.data
+
+from interprior.errors import InputError
+from interprior.reference import schema as S
+
+DEFAULT_FIELDS = tuple(f"human/{n}" for n in S.HUMAN_FIELDS) + tuple(f"object/{n}" for n in S.OBJECT_FIELDS)
+
+
+@dataclass
+class InMemoryCorpus:
+    """Per-frame fields of many sequences, concatenated along time.
+
+    ``fields[key]`` (N_total, ...) for keys like ``"human/body_pos"`` (units/frames as in ``docs/format.md``);
+    sequence i occupies rows ``starts[i] : starts[i] + lengths[i]``.  ``static[key][i]`` holds per-sequence
+    non-temporal arrays (``human/betas``).
+    """
+
+    sequence_ids: list[str]
+    starts: np.ndarray  # (S,) int64
+    lengths: np.ndarray  # (S,) int64
+    fields: dict[str, np.ndarray]
+    metas: list[S.SequenceMeta]
+    embodiment: S.Embodiment | None = None
+    fps: float = S.DEFAULT_FPS
+    static: dict[str, list[np.ndarray]] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.sequence_ids)
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.lengths.sum())
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in self.fields.values())
+
+    def index_of(self, sequence_id: str) -> int:
+        return self.sequence_ids.index(sequence_id)
+
+    # ------------------------------------------------------------------------------------------ construction
+    @classmethod
+    def from_file(cls, path: str | Path, sequence_ids: list[str] | None = None, fields: tuple[str, ...] | None = None,
+                  embodiment: str | None = None, progress: bool = False) -> InMemoryCorpus:
+        """Load ``fields`` (default: every per-frame field present in all selected sequences) of the selected
+        sequences of a reference file, decompressing straight into preallocated contiguous arrays."""
+        from interprior.reference.io import STATIC_FIELDS, open_reference
+
+        with open_reference(path) as ref:
+            ids = list(sequence_ids) if sequence_ids is not None else ref.sequence_ids
+            metas = [ref.meta(i) for i in ids]
+            embs = {m.embodiment for m in metas}
+            if embodiment is not None:
+                keep = [k for k, m in enumerate(metas) if m.embodiment == embodiment]
+                ids, metas = [ids[k] for k in keep], [metas[k] for k in keep]
+            elif len(embs) > 1:
+                raise InputError(path, "embodiment", f"sequences use several embodiments {sorted(embs)}: pass "
+                                                      "embodiment=... to select one")
+            if not ids:
+                raise InputError(path, "sequences", "no sequence selected")
+            groups = [ref.h5["sequences"][i] for i in ids]
+            keys = fields if fields is not None else _common_fields(groups)
+            lengths = np.array([int(g.attrs["num_frames"]) for g in groups], dtype=np.int64)
+            starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+            total = int(lengths.sum())
+            out, static = {}, {}
+            for key in keys:
+                missing = [i for i, g in zip(ids, groups) if key not in g]
+                if missing:
+                    raise InputError(path, f"sequences/{missing[0]}/{key}", f"missing in {len(missing)} sequence(s)")
+                if key in STATIC_FIELDS:
+                    static[key] = [g[key][()] for g in groups]
+                    continue
+                ds0 = groups[0][key]
+                out[key] = np.empty((total,) + ds0.shape[1:], dtype=ds0.dtype)
+            it = range(len(groups))
+            if progress:
+                from rich.progress import track
+
+                it = track(it, description="load corpus", transient=True)
+            for k in it:
+                a, b = int(starts[k]), int(starts[k] + lengths[k])
+                for key, arr in out.items():
+                    ds = groups[k][key]
+                    if ds.shape[1:] != arr.shape[1:]:
+                        raise InputError(path, f"sequences/{ids[k]}/{key}",
+                                         f"shape {ds.shape} does not match {arr.shape[1:]} of the other sequences")
+                    ds.read_direct(arr, dest_sel=np.s_[a:b])
+            emb_name = metas[0].embodiment
+            emb = ref.embodiments.get(emb_name)
+            return cls(ids, starts, lengths, out, metas, emb, ref.fps, static)
+
+    @classmethod
+    def from_sequences(cls, sequences: list[S.Sequence], embodiment: S.Embodiment | None = None) -> InMemoryCorpus:
+        """Concatenate in-memory sequences (tests, procedural data)."""
+        from interprior.reference.io import STATIC_FIELDS, sequence_arrays
+
+        arrays = [sequence_arrays(s) for s in sequences]
+        keys = [k for k in arrays[0] if all(k in a for a in arrays)]
+        lengths = np.array([s.num_frames for s in sequences], dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        fields = {k: np.concatenate([a[k] for a in arrays], axis=0) for k in keys if k not in STATIC_FIELDS}
+        static = {k: [a[k] for a in arrays] for k in keys if k in STATIC_FIELDS}
+        return cls([s.sequence_id for s in sequences], starts, lengths, fields, [s.meta for s in sequences],
+                   embodiment, float(sequences[0].fps), static)
+
+    # ------------------------------------------------------------------------------------------ access
+    def window(self, index: int, start: int, length: int) -> dict[str, np.ndarray]:
+        """Frames ``[start, start+length)`` of sequence ``index`` as zero-copy views, keyed like ``fields``."""
+        n = int(self.lengths[index])
+        if start < 0 or length < 1 or start + length > n:
+            raise IndexError(f"window [{start}, {start + length}) outside sequence {index} of {n} frames")
+        a = int(self.starts[index]) + start
+        return {k: v[a:a + length] for k, v in self.fields.items()}
+
+    def sequence_arrays(self, index: int) -> dict[str, np.ndarray]:
+        return self.window(index, 0, int(self.lengths[index]))
+
+    def to_sequence(self, index: int) -> S.Sequence:
+        from interprior.reference.io import sequence_from_arrays
+
+        arrays = dict(self.sequence_arrays(index))
+        arrays.update({k: v[index] for k, v in self.static.items()})
+        return sequence_from_arrays(self.sequence_ids[index], self.metas[index], arrays)
+
+    def window_index(self, length: int, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """All windows of ``length`` frames every ``stride`` frames: ``(sequence_index, start)`` int64 arrays.
+        Sequences shorter than ``length`` contribute none."""
+        counts = np.maximum((self.lengths - length) // stride + 1, 0)
+        seq = np.repeat(np.arange(len(self), dtype=np.int64), counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        start = (np.arange(int(counts.sum()), dtype=np.int64) - first) * stride
+        return seq, start
+
+    def gather(self, seq_index: np.ndarray, start: np.ndarray, length: int) -> dict[str, np.ndarray]:
+        """A batch of windows, ``(N, length, ...)`` per field, in one vectorised gather."""
+        rows = (self.starts[seq_index] + start)[:, None] + np.arange(length)[None]
+        return {k: v[rows] for k, v in self.fields.items()}
+
+    def sample_windows(self, n: int, length: int, rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
+        """``n`` windows drawn uniformly over all valid window positions; adds ``sequence_index`` and ``start``."""
+        rng = rng or np.random.default_rng()
+        counts = np.maximum(self.lengths - length + 1, 0)
+        if counts.sum() == 0:
+            raise ValueError(f"no sequence has {length} frames")
+        seq = rng.choice(len(self), size=n, p=counts / counts.sum())
+        start = (rng.random(n) * counts[seq]).astype(np.int64)
+        batch = self.gather(seq, start, length)
+        batch["sequence_index"], batch["start"] = seq, start
+        return batch
+
+
+def _common_fields(groups) -> tuple[str, ...]:
+    from interprior.reference.io import SEQUENCE_DTYPES
+
+    return tuple(k for k in SEQUENCE_DTYPES if all(k in g for g in groups))
+
+
+class WindowDataset(torch.utils.data.Dataset):
+    """A ``torch.utils.data.Dataset`` of every window of ``length`` frames (every ``stride`` frames).
+
+    Item i is a dict of torch tensors keyed like :attr:`InMemoryCorpus.fields` (shape ``(length, ...)``) plus
+    ``sequence_index`` and ``start`` (int64 scalars); the default collate stacks them into batches.
+    """
+
+    def __init__(self, corpus: InMemoryCorpus, length: int, stride: int = 1, fields: tuple[str, ...] | None = None):
+        self.corpus = corpus
+        self.length = int(length)
+        self.keys = tuple(fields) if fields is not None else tuple(corpus.fields)
+        self.seq_index, self.starts = corpus.window_index(self.length, stride)
+
+    def __len__(self) -> int:
+        return int(self.seq_index.shape[0])
+
+    def __getitem__(self, i: int) -> dict:
+        s, t = int(self.seq_index[i]), int(self.starts[i])
+        w = self.corpus.window(s, t, self.length)
+        item = {k: torch.from_numpy(np.ascontiguousarray(w[k])) for k in self.keys}
+        item["sequence_index"] = torch.tensor(s)
+        item["start"] = torch.tensor(t)
+        return item
