@@ -183,5 +183,35 @@ def test_mesh_volume_of_a_unit_cube_and_mass_from_volume():
 
 
 def test_betas_without_model_files_is_a_clear_error(monkeypatch, tmp_path):
-    with pytest.raises((RuntimeError, FileNotFoundError, ValueError)):
+    monkeypatch.delenv("INTERPRIOR_BODY_MODELS", raising=False)
+    with pytest.warns(UserWarning), pytest.raises(RuntimeError, match="model files"):
+        build_humanoid_spec(betas=np.zeros(10))
+    with pytest.raises(ValueError, match="smplx"):  # InputError: a folder without an SMPL-X file
         build_humanoid_spec(betas=np.zeros(10), body_models_dir=tmp_path)
+
+
+def test_shape_conditioned_on_betas_with_synthetic_model_files(tmp_path):
+    """End to end with official-format (synthetic) SMPL-X files: the skeleton follows the model's own regressed
+    joints for the given betas, the primitives come from its mesh, and other betas give other bone lengths."""
+    from interprior.body_models import skeleton as SK
+    from interprior.body_models.body_model import BodyModel
+    from interprior.body_models.synthetic import write_synthetic_model
+
+    write_synthetic_model(tmp_path, "smplx")
+    betas = np.array([1.5, -1.0, 0.5, 0, 0, 0, 0, 0, 0, 0])
+    m = build_humanoid_spec(betas=betas, body_models_dir=tmp_path).compile()
+    bm = BodyModel.load("smplx", "neutral", body_models_dir=tmp_path)
+    joints = SK.yup_to_zup(bm.rest_joints(betas)[SK.SMPLX_TO_INTERMIMIC])
+    world = _world_joints(m)
+    for i, name in enumerate(BODY_NAMES):  # body origins = the model's joints (shifted by the pelvis placement)
+        np.testing.assert_allclose(world[name] - world["Pelvis"], joints[i] - joints[0], atol=1e-6)
+    sk = humanoid_skeleton(betas, body_models_dir=tmp_path)
+    assert sk.kind == "model" and sk.shape is not None
+    faces = bm.faces
+    verts = SK.yup_to_zup(bm.arrays.v_template + bm.arrays.shapedirs @ betas)
+    assert sk.shape.total_mass == pytest.approx(1000.0 * HS.mesh_volume(verts, faces))
+    assert m.body_mass[1:].sum() == pytest.approx(sk.shape.total_mass, rel=1e-6)
+    other = humanoid_skeleton(-betas, body_models_dir=tmp_path)
+    thigh = BODY_NAMES.index("L_Knee")
+    assert abs(np.linalg.norm(other.joints[thigh] - other.joints[1]) - np.linalg.norm(sk.joints[thigh] - sk.joints[1])) > 1e-3
+    # registry path: get_embodiment(...).build_spec(betas) reaches the same builder (via $INTERPRIOR_BODY_MODELS)

@@ -176,8 +176,10 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 
 
 def mesh_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Enclosed volume (m³) of a closed triangle mesh (divergence theorem; orientation-independent)."""
-    v = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    """Enclosed volume (m³) of a closed triangle mesh (divergence theorem; orientation-independent).  Taken about
+    the vertex centroid, so a mesh with small holes gets a translation-independent estimate."""
+    v = np.asarray(vertices, dtype=np.float64)
+    v = (v - v.mean(axis=0))[np.asarray(faces)]
     return float(abs(np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum()) / 6.0)
 
 

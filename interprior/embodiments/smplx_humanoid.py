@@ -111,32 +111,36 @@ class HumanoidSkeleton:
 
 
 def _load_body_model(gender: str, body_models_dir, num_betas: int):
-    try:
-        from interprior.body_models import BodyModel
-    except ImportError as exc:  # the body-model area is not built yet
-        raise RuntimeError("betas need interprior.body_models.BodyModel and SMPL-X model files") from exc
+    from interprior.body_models.body_model import BodyModel
+
     return BodyModel.load("smplx", gender, body_models_dir=body_models_dir, num_betas=num_betas)
 
 
 def humanoid_skeleton(betas: np.ndarray | None = None, gender: str = "neutral", body_models_dir=None) -> HumanoidSkeleton:
-    """The humanoid's rest skeleton for ``betas`` (S,) — requires SMPL-X model files — or the β = 0 mean shape."""
+    """The humanoid's rest skeleton for ``betas`` (S,) — requires SMPL-X model files (``body_models_dir`` or
+    ``$INTERPRIOR_BODY_MODELS``) — or, for ``betas=None``, the β = 0 mean shape (no files needed).
+
+    With model files the collision primitives are fitted to the rest-pose mesh of those betas (vertices owned by
+    the body of largest skinning weight) and the mass is 1000 kg/m³ × the mesh volume."""
     if betas is None:
         joints = SK.yup_to_zup(SK.mean_shape_rest_joints("smplx")[SK.SMPLX_TO_INTERMIMIC])
         return HumanoidSkeleton(joints=joints - joints[0], kind="mean_shape")
     betas = np.asarray(betas, dtype=np.float64).reshape(-1)
     bm = _load_body_model(gender, body_models_dir, betas.shape[0])
-    if getattr(bm, "skeleton_kind", "model") != "model":
-        raise RuntimeError("betas given but no SMPL-X model files were found (BodyModel is the mean shape)")
-    rest = np.asarray(bm.rest_joints(betas), dtype=np.float64)
-    joints = SK.yup_to_zup(rest[SK.SMPLX_TO_INTERMIMIC])
-    shape = None
-    verts = getattr(bm, "rest_vertices", None)
-    weights = getattr(bm, "lbs_weights", None)
-    if callable(verts) and weights is not None:
-        v = SK.yup_to_zup(np.asarray(verts(betas), dtype=np.float64)) - joints[0]
-        w = np.asarray(weights)[:, SK.SMPLX_TO_INTERMIMIC]
-        shape = HS.shape_from_vertices(v, w, joints - joints[0], PARENTS)
-    return HumanoidSkeleton(joints=joints - joints[0], kind="model", betas=betas, shape=shape)
+    if bm.skeleton_kind != "model":
+        raise RuntimeError("betas need the licensed SMPL-X model files (--body-models DIR or "
+                           "$INTERPRIOR_BODY_MODELS); none were found, only the mean shape is available")
+    a = bm.arrays
+    n = a.shapedirs.shape[-1]
+    b = np.pad(betas[:n], (0, max(0, n - betas.size)))
+    rest_vertices = a.v_template + a.shapedirs @ b  # (V, 3) y-up, the same shape blend BodyModel applies
+    joints_y = a.J_regressor @ rest_vertices
+    joints = SK.yup_to_zup(joints_y[SK.SMPLX_TO_INTERMIMIC])
+    root = joints[0].copy()
+    weights = np.asarray(a.weights)[:, SK.SMPLX_TO_INTERMIMIC]  # jaw/eye columns drop out (head keeps the rest)
+    shape = HS.shape_from_vertices(SK.yup_to_zup(rest_vertices) - root, weights, joints - root, PARENTS,
+                                   faces=a.faces)
+    return HumanoidSkeleton(joints=joints - root, kind="model", betas=betas, shape=shape)
 
 
 # ------------------------------------------------------------------------------------------ builder
