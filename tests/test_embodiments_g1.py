@@ -167,6 +167,13 @@ def test_official_loader_from_path_env_and_error(tmp_path, monkeypatch):
     spec = load_official_g1(g1_dir, fixed_links=True)
     m = spec.compile()
     assert m.nbody == 40 and m.nmesh == 35
+    assert np.all(m.actuator_gainprm[:, 0] == 500.0)  # the official actuators, untouched
+    driven = load_official_g1(g1_dir, interprior_pd=True).compile()
+    builtin = build_g1_spec().compile()
+    assert [driven.actuator(i).name for i in range(driven.nu)] == [builtin.actuator(i).name for i in range(29)]
+    np.testing.assert_allclose(driven.actuator_gainprm[:, 0], builtin.actuator_gainprm[:, 0])
+    np.testing.assert_allclose(driven.actuator_biasprm[:, :3], builtin.actuator_biasprm[:, :3])
+    np.testing.assert_allclose(driven.dof_armature, builtin.dof_armature)
     # MENAGERIE_ROOT=<dir containing unitree_g1/> (a symlink to the fixture folder, nothing copied)
     (tmp_path / "unitree_g1").symlink_to(g1_dir, target_is_directory=True)
     monkeypatch.setenv("MENAGERIE_ROOT", str(tmp_path))

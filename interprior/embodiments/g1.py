@@ -155,13 +155,22 @@ def find_official_g1(source: str | os.PathLike | None = None) -> Path:
     raise FileNotFoundError(f"official G1 MJCF not found; looked at: {where}")
 
 
-def load_official_g1(source: str | os.PathLike | None = None, fixed_links: bool = False):
-    """The official menagerie/mjlab G1 (meshes, its own kp = 500 actuators) as a ``mujoco.MjSpec``; with
-    ``fixed_links`` the 9 URDF fixed links are added (39 bodies). See :func:`find_official_g1` for the search."""
+def load_official_g1(source: str | os.PathLike | None = None, fixed_links: bool = False,
+                     interprior_pd: bool = False):
+    """The official menagerie/mjlab G1 (meshes) as a ``mujoco.MjSpec``; see :func:`find_official_g1` for the search.
+
+    ``fixed_links``: add the 9 URDF fixed links (39 bodies).  ``interprior_pd``: replace its kp = 500 / dampratio 1
+    actuators by :func:`g1_pd_config` (same actuator names and order, armature from the motors), so the meshed
+    model is driven exactly like the built-in one.
+    """
     import mujoco
 
     path = find_official_g1(source)
     spec = mujoco.MjSpec.from_file(str(path))
+    if interprior_pd:
+        for act in list(spec.actuators):
+            spec.delete(act)
+        apply_pd(spec, g1_pd_config())
     if fixed_links:
         add_fixed_links(spec)
     return spec
