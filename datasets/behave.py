@@ -175,7 +175,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         seqs.append(smpl_sequence(
             sequence_id=sid, meta=meta, model_type="smplh", pose=poses[a:b].reshape(-1, 52, 3),
             trans=trans[a:b], betas=betas, rest=rest, skeleton_kind=kind, G=RX_MINUS_90, mesh=mesh,
-            obj_pos=otrans[a:b], obj_rot=obj_rot[a:b], options=options,
+            obj_pos=otrans[a:b], obj_rot=obj_rot[a:b], options=options, gender=gender,
         ))  # fmt: skip
     return Converted(sequences=seqs, objects={obj: mesh}, notes=notes)
 

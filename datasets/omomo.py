@@ -163,7 +163,7 @@ def convert_sequence(seq: dict, path: Path, options: ConvertOptions, *, root: Pa
                         extra={"source_index": str(index), "seq_name": name})  # fmt: skip
     seq_out = smpl_sequence(sequence_id=f"omomo:{name}", meta=meta, model_type="smplx", pose=pose, trans=trans,
                             betas=betas, rest=rest, skeleton_kind=kind, G=np.eye(3), mesh=mesh, obj_pos=obj_pos,
-                            obj_rot=obj_rot, options=options)  # fmt: skip
+                            obj_rot=obj_rot, options=options, gender=gender)  # fmt: skip
     return Converted(sequences=[seq_out], objects={mesh.object_id: mesh}, notes=notes)
 
 

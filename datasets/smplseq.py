@@ -15,7 +15,7 @@ from interprior.geometry import rotations as R
 from interprior.reference.schema import ObjectMesh, Sequence, SequenceMeta
 
 from .assemble import heading_transform, make_sequence, rigid_transform
-from .body import humanoid_bodies, transform_params
+from .body import humanoid_bodies, load_model, transform_params, vertex_min_z
 from .common import ConvertOptions, joint_floor_height, object_min_z
 
 FOOT_BODIES = tuple(INTERMIMIC_BODY_NAMES.index(n) for n in ("L_Ankle", "L_Toe", "R_Ankle", "R_Toe"))
@@ -37,25 +37,32 @@ def smpl_sequence(
     obj_rot: np.ndarray,
     options: ConvertOptions,
     floor: str = "feet+object",
+    gender: str = "neutral",
+    flat_hand_mean: bool = True,
 ) -> Sequence:
     """Canonical sequence from source-frame SMPL parameters and object poses.
 
     ``pose`` (T, J, 3) axis-angle and ``trans`` (T, 3) m in the source frame; ``rest`` (J, 3) m rest joints of the
     model (row 0 = J0); ``obj_pos`` (T, 3) m / ``obj_rot`` (T, 3, 3): pose of the *source-frame* centred mesh
     (``mesh`` is that mesh after ``G``); ``floor`` is "feet+object" (joint rule, see ``joint_floor_height``) or
-    "source" (the source floor is already z = 0 after ``G``). With the mean-shape skeleton the feet alone set the
+    "source" (the source floor is already z = 0 after ``G``). With model files the lowest body vertex or object
+    point over all frames is the floor (InterAct's OMOMO rule). With the mean-shape skeleton the feet alone set the
     floor: its legs are off by centimetres, and a floor from the (exact) object would sink or lift the person.
     """
     G = np.asarray(G, dtype=np.float64)
     j0 = np.asarray(rest[0], dtype=np.float64)
+    bm = load_model(model_type, gender, options.body_models_dir, int(np.size(betas)), bool(flat_hand_mean))
     pose_w, trans_w = transform_params(pose, trans, j0, G, np.zeros(3))
-    bodies = humanoid_bodies(model_type, pose_w, trans_w, rest)
+    bodies = humanoid_bodies(model_type, pose_w, trans_w, rest, body_model=bm)
     pos_o = obj_pos @ G.T
     quat_o = R.matrix_to_quat(G @ obj_rot @ G.T)
 
     extra = dict(meta.extra)
     if floor == "source":
         z_floor, rule = 0.0, "source"
+    elif bm.skeleton_kind == "model":  # body vertices exist: lowest human or object point over all frames
+        z_floor = float(min(vertex_min_z(bm, pose_w, trans_w, betas).min(), object_min_z(mesh, pos_o, quat_o).min()))
+        rule = "vertices_min_all_frames+object"
     else:  # the object's lowest point is trusted as a floor anchor only with a subject-exact skeleton
         obj_min = object_min_z(mesh, pos_o, quat_o) if skeleton_kind != "mean_shape" else None
         z_floor, rule = joint_floor_height(bodies.body_pos[:, FOOT_BODIES, 2], obj_min)
