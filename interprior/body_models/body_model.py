@@ -84,7 +84,7 @@ class BodyModel:
         if root is None:
             warnings.warn(f"no body-model files ({'--body-models'} / $INTERPRIOR_BODY_MODELS unset): using the "
                           f"beta = 0 mean-shape {model_type} skeleton (skeleton_kind='mean_shape'); subject betas "
-                          "are ignored and vertices are unavailable", MeanShapeWarning, stacklevel=2)
+                          "are ignored, hands have no MANO mean (flat) and vertices are unavailable", MeanShapeWarning, stacklevel=2)
             return cls(model_type, gender, num_betas=num_betas, flat_hand_mean=flat_hand_mean, use_pca=use_pca,
                        num_pca_comps=num_pca_comps)
         path = find_model_file(root, model_type, gender)
@@ -130,9 +130,6 @@ class BodyModel:
         if self.model_type == "smpl":
             return None
         if self.flat_hand_mean or self.arrays is None or self.arrays.hands_mean is None:
-            if not self.flat_hand_mean and self.arrays is None:
-                warnings.warn("mean-shape skeleton has no MANO mean hand: hands treated as flat",
-                              MeanShapeWarning, stacklevel=3)
             return np.zeros((2 * _N_HAND, 3))
         return np.concatenate(self.arrays.hands_mean).reshape(2 * _N_HAND, 3)
 
