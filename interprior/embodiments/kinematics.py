@@ -4,8 +4,9 @@ Two backends, same result as ``mujoco.mj_kinematics`` (``xpos``/``xquat``) for m
 joints and welded bodies (every embodiment here):
 
 * ``"mujoco"`` — one ``mj_kinematics`` call per frame (C, ~3–6 µs each).  Measured fastest on CPU
-  (benchmarks/bench_embodiments.py: G1 ≈ 2×10⁵ frames/s on one core vs ≈ 6×10⁴ for the numpy backend), so it is
-  the default for numpy input; the per-frame loop is the C call itself.
+  (benchmarks/bench_embodiments.py, one thread, 2-core x86: G1 0.85–2.0×10⁵ frames/s depending on machine load,
+  vs 0.5–0.65×10⁵ for the numpy tree walk and about the same for torch-CPU), so it is the default for numpy input;
+  the per-frame loop body is the C call itself.
 * ``"array"`` — a walk over the tree (Python loop over bodies, vectorised over frames) in numpy or torch; the torch
   path runs on the tensor's device (GPU) and is differentiable, for batched retargeting/optimisation.
 
