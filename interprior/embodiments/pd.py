@@ -45,9 +45,10 @@ class PDConfig:
             v = getattr(self, field_name)
             if v is None:
                 continue
-            arr = np.asarray(v, dtype=np.float64)
+            arr = np.array(v, dtype=np.float64)  # a private, read-only copy: registry records are shared
             if arr.shape != (n,):
                 raise ValueError(f"PDConfig.{field_name} must have shape ({n},), got {arr.shape}")
+            arr.setflags(write=False)
             object.__setattr__(self, field_name, arr)
         if np.any(self.kp <= 0) or np.any(self.kd < 0) or np.any(self.effort_limit <= 0):
             raise ValueError("PDConfig needs kp > 0, kd >= 0 and effort_limit > 0 for every actuator")
