@@ -1,0 +1,158 @@
+"""Everything the retargeter needs of one robot, resolved once: the compiled MuJoCo model (from the embodiment
+registry's ``MjSpec``), its kinematic tree, the keypoint map bound to body indices, collision surface samples
+and the self-collision proxy pairs; plus the object distance fields the solver queries.
+
+Frames: robot body frames as in the embodiment; points in metres in their body's frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import torch
+
+from interprior.retarget import kinematics as K
+from interprior.retarget.keypoints import KeypointMap, keypoint_map
+
+#: Self-collision proxy pairs (body name patterns, ``{s}`` = left/right): forearms/hands against the trunk and
+#: thighs, hands against each other, and the two shanks/feet.  Each body is represented by its collision surface
+#: samples treated as small spheres (:data:`SELF_RADIUS`).
+SELF_PAIRS = (
+    ("{s}_wrist_yaw_link", "torso_link"), ("{s}_wrist_yaw_link", "pelvis"), ("{s}_elbow_link", "torso_link"),
+    ("{s}_wrist_yaw_link", "{s}_hip_yaw_link"), ("left_wrist_yaw_link", "right_wrist_yaw_link"),
+    ("left_knee_link", "right_knee_link"), ("left_ankle_roll_link", "right_ankle_roll_link"),
+    ("left_knee_link", "right_ankle_roll_link"), ("right_knee_link", "left_ankle_roll_link"),
+)  # fmt: skip
+
+
+@dataclass
+class RobotModel:
+    name: str
+    model: object  # mujoco.MjModel
+    tree: K.KinematicTree
+    kmap: KeypointMap
+    kp_body: torch.Tensor  # (K,)
+    kp_local: torch.Tensor  # (K,3) m
+    col_body: torch.Tensor  # (P,)
+    col_local: torch.Tensor  # (P,3) m
+    sole_body: torch.Tensor  # (F,)
+    sole_local: torch.Tensor  # (F,S,3) m
+    self_pairs: tuple[torch.Tensor, ...]
+    rest_keypoints: np.ndarray  # (K,3) m, world, at the zero pose standing on the floor
+
+    @property
+    def dof_names(self) -> tuple[str, ...]:
+        return self.tree.dof_names
+
+
+def proxy_spheres(prims, tree: K.KinematicTree) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sphere proxies ``(body (Q,), centre (Q,3) m in the body frame, radius (Q,) m)`` of collision primitives
+    (:class:`interprior.embodiments.CollisionPrimitive`): capsules/cylinders as 3 spheres along their axis, boxes as
+    3 spheres of the smallest half-extent along their longest axis, spheres as themselves."""
+    from interprior.geometry import rotations as R
+
+    body, cen, rad = [], [], []
+    for p in prims:
+        rot = R.quat_to_matrix(np.asarray(p.quat, np.float64))
+        if p.kind in ("capsule", "cylinder"):
+            r, h = p.size[0], p.size[1]
+            local = np.array([[0, 0, -h], [0, 0, 0], [0, 0, h]], np.float64)
+            rr = np.full(3, r)
+        elif p.kind == "box":
+            half = np.asarray(p.size, np.float64)
+            ax = int(np.argmax(half))
+            r = float(half.min())
+            local = np.zeros((3, 3))
+            local[:, ax] = [-(half[ax] - r), 0.0, half[ax] - r]
+            rr = np.full(3, r)
+        elif p.kind == "sphere":
+            local, rr = np.zeros((1, 3)), np.array([p.size[0]])
+        else:
+            continue
+        body += [tree.body_index(p.body)] * len(rr)
+        cen.append(local @ rot.T + np.asarray(p.pos))
+        rad.append(rr)
+    return np.asarray(body, np.int64), np.concatenate(cen), np.concatenate(rad)
+
+
+def _surface(model, body_names: list[str], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    from interprior.features.body_surface import surface_from_mjmodel
+
+    surf = surface_from_mjmodel(model, body_names, spacing=spacing, min_points=4, max_points=48)
+    return surf.points.astype(np.float64), surf.body_index.astype(np.int64)
+
+
+@lru_cache(maxsize=4)
+def load_robot(name: str = "g1", surface_spacing: float = 0.06) -> RobotModel:
+    """Compile ``get_embodiment(name)`` and bind its keypoint map; cached per process."""
+    from interprior.embodiments import get_embodiment
+
+    emb = get_embodiment(name)
+    model = emb.build_spec().compile()
+    tree = K.tree_from_model(model)
+    kmap = keypoint_map(emb.kind if emb.kind in ("g1",) else name)
+    kp_body = torch.tensor([tree.body_index(k.robot_body) for k in kmap.keypoints])
+    kp_local = torch.tensor([k.offset for k in kmap.keypoints], dtype=torch.float64)
+    pts, idx = _surface(model, list(tree.body_names), surface_spacing)
+    sole_body = torch.tensor([tree.body_index(f[0]) for f in kmap.feet])
+    sole_local = torch.tensor([f[1] for f in kmap.feet], dtype=torch.float64)
+    sph_body, sph_c, sph_r = proxy_spheres(emb.collision_primitives(), tree)
+    qa, qb = [], []
+    for a, b in SELF_PAIRS:
+        for s in (("left", "right") if "{s}" in a + b else ("",)):
+            ia = np.flatnonzero(sph_body == tree.body_index(a.format(s=s)))
+            ib = np.flatnonzero(sph_body == tree.body_index(b.format(s=s)))
+            qa.append(np.repeat(ia, len(ib)))
+            qb.append(np.tile(ib, len(ia)))
+    qa, qb = np.concatenate(qa), np.concatenate(qb)
+    t = torch.from_numpy
+    self_pairs = (t(sph_body[qa]), t(sph_c[qa]), t(sph_r[qa]), t(sph_body[qb]), t(sph_c[qb]), t(sph_r[qb]))
+    x0 = torch.zeros(1, tree.num_vars, dtype=torch.float64)
+    fk = K.forward(tree, x0, torch.eye(3, dtype=torch.float64)[None])
+    ns = sole_local.shape[1]
+    sole_z = K.points_world(fk, sole_body.repeat_interleave(ns), sole_local.reshape(-1, 3))[..., 2].min()
+    rest = K.points_world(fk, kp_body, kp_local)[0].numpy().copy()
+    rest[:, 2] -= float(sole_z)
+    return RobotModel(name, model, tree, kmap, kp_body, kp_local, torch.from_numpy(idx), torch.from_numpy(pts),
+                      sole_body, sole_local, self_pairs, rest)  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------ object distances
+def object_sdf_grid(mesh, spacing: float = 0.01, pad: float = 0.05):
+    """An ``SdfGrid`` (object frame) for ``mesh`` (:class:`~interprior.reference.schema.ObjectMesh`): the one
+    stored with the asset (``extra["sdf/values"]``, ``"sdf/origin"``, ``"sdf/spacing"``) when present, else sampled
+    once from the exact libigl mesh distance (``interprior.features.distances.MeshBackend``) on a padded grid."""
+    from interprior.geometry.sdf import SdfGrid
+
+    ex = getattr(mesh, "extra", {}) or {}
+    if {"sdf/values", "sdf/origin", "sdf/spacing"} <= set(ex):
+        return SdfGrid(np.asarray(ex["sdf/origin"], np.float32), np.asarray(ex["sdf/spacing"], np.float32),
+                       np.asarray(ex["sdf/values"], np.float16))  # fmt: skip
+    from interprior.features.distances import MeshBackend
+
+    v = np.asarray(mesh.vertices, np.float64)
+    lo, hi = v.min(0) - pad, v.max(0) + pad
+    dims = np.maximum(np.ceil((hi - lo) / spacing).astype(int) + 1, 2)
+    axes = [lo[i] + spacing * np.arange(dims[i]) for i in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    sd, _ = MeshBackend(v, np.asarray(mesh.faces))(grid)
+    return SdfGrid(lo.astype(np.float32), np.full(3, spacing, np.float32), sd.reshape(tuple(dims)).astype(np.float16))
+
+
+def sdf_function(grid):
+    """Solver-side distance callable: object-frame points ``(M,3)`` float64 torch -> ``(sd (M,), grad (M,3))``
+    with ``grad`` the unit outward gradient (from the nearest-surface vector: ``-sign(sd) vec/|vec|``)."""
+    from interprior.geometry.sdf import query_sdf
+
+    g = grid.to("cpu")
+
+    def fn(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.no_grad():
+            sd, vec = query_sdf(g, points.to(torch.float32))
+        sd, vec = sd.to(torch.float64), vec.to(torch.float64)
+        n = vec / (vec * vec).sum(-1, keepdim=True).sqrt().clamp(min=1e-9)
+        return sd, -torch.sign(sd)[:, None] * n
+
+    return fn

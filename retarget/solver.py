@@ -1,0 +1,328 @@
+"""Whole-sequence retargeting as one batched Gauss-Newton problem over all frames.
+
+Decision variables per frame ``x_t = [root_pos (3) m, root_rotvec (3) rad, dof_pos (D) rad]`` with the root
+orientation ``R_t = R_pelvis,t exp(rotvec_t)`` (root orientation from the source pelvis; the rotation vector is a
+small, regularised correction).  The cost, summed over frames t:
+
+* keypoints: ``w_k (p_k(x_t) - target_k,t)`` per world axis group (targets = scaled human keypoints);
+* stance (source foot planted): every sole point's xy equals its mean over the stance run plus the source toe's
+  own (scaled) creep within the run -- no sliding beyond the source's -- and its z equals 0 (flat on the floor);
+* floor: one-sided ``z < 0`` on every robot collision point in every frame (no penetration);
+* hand contact: on source contact frames the robot hand point goes to the source hand position expressed in the
+  object frame (unscaled) and mapped back through the (scaled-trajectory) object pose;
+* object: one-sided ``sd(p) < margin`` on robot collision points, through the object's SDF;
+* self-collision: one-sided sphere-sphere clearance on limb/torso proxy pairs;
+* priors: small pull of dofs to zero and of the root rotation vector to zero;
+* smoothness: squared first and second differences of x over time (couples frames).
+
+Each iteration builds all residual Jacobians analytically (:mod:`interprior.retarget.kinematics`), forms the
+block-banded normal equations (blocks of size n = 6 + D, bandwidth 2n from the second differences) and solves
+them with conjugate gradients preconditioned by the per-frame blocks (batched Cholesky); cost is linear in T
+(measured: scipy's banded Cholesky took 0.65 s per solve at T = 153, PCG a few ms).  Joint limits are hard:
+each step is projected onto the box.  Frames never loop in Python.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from interprior.retarget import kinematics as K
+
+SdfFn = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]  # object-frame points -> (sd, grad)
+
+
+@dataclass
+class SolverConfig:
+    iterations: int = 12
+    warmup_iterations: int = 4  # keypoints only, before the stance anchors are frozen
+    w_keypoint: float = 1.0
+    w_stance: float = 6.0
+    w_floor: float = 20.0
+    w_hand: float = 6.0
+    w_object: float = 20.0
+    object_margin: float = 0.003  # m, clearance kept from the object surface
+    w_self: float = 10.0
+    self_margin: float = 0.01  # m
+    w_dof_prior: float = 0.03
+    w_rot_prior: float = 0.05
+    w_vel: float = 0.05  # per frame difference (m or rad)
+    w_acc: float = 0.4
+    damping: float = 1e-4
+    max_step: float = 0.6  # rad/m per frame and iteration (trust region)
+    limit_margin: float = 1e-4  # rad inside the joint range
+    w_limit: float = 3.0
+    limit_band: float = 0.02  # rad
+
+
+@dataclass
+class Problem:
+    """Inputs of one sequence, all float64 torch on CPU.
+
+    ``kp_body (K,)``, ``kp_local (K,3)`` m: robot keypoints; ``targets (T,K,3)`` m world; ``kp_w (K,3)`` weights;
+    ``root_ref (T,3,3)``; ``stance (T,F)`` bool per foot, ``stance_drift (T,F,2)`` m the scaled source toe xy minus its
+    stance-run mean (a planted foot may creep exactly as much as the source's does, under 1 cm/frame), ``sole_body (F,)``, ``sole_local (F,S,3)`` m;
+    ``hand_kp (H,)`` keypoint index of each hand, ``hand_contact (T,H)`` bool, ``hand_target (T,H,3)`` m world;
+    ``col_body (P,)``, ``col_local (P,3)`` m: collision points; ``obj_pos (T,3)``, ``obj_rot (T,3,3)``, ``sdf``:
+    object pose and SDF (None: no object terms); ``self_pairs``: ``(a_body, a_local, a_r, b_body, b_local, b_r)``
+    tensors over Q sphere pairs; ``x0 (T, 6+D)`` optional warm start.
+    """
+
+    kp_body: torch.Tensor
+    kp_local: torch.Tensor
+    targets: torch.Tensor
+    kp_w: torch.Tensor
+    root_ref: torch.Tensor
+    stance: torch.Tensor
+    stance_drift: torch.Tensor
+    sole_body: torch.Tensor
+    sole_local: torch.Tensor
+    hand_kp: torch.Tensor
+    hand_contact: torch.Tensor
+    hand_target: torch.Tensor
+    col_body: torch.Tensor
+    col_local: torch.Tensor
+    obj_pos: torch.Tensor | None = None
+    obj_rot: torch.Tensor | None = None
+    sdf: SdfFn | None = None
+    obj_radius: float = 0.0  # m, bounding radius of the object about its frame origin (+ margin)
+    self_pairs: tuple[torch.Tensor, ...] | None = None
+    x0: torch.Tensor | None = None
+    starts: np.ndarray | None = None  # frame indices where a new sequence starts (batched sequences)
+    info: dict = field(default_factory=dict)
+
+
+def _run_ids(mask: torch.Tensor) -> torch.Tensor:
+    """Contiguous True runs of ``mask (T,)`` numbered 0,1,...; -1 where False."""
+    m = mask.to(torch.int64)
+    starts = torch.cat([m[:1], (m[1:] - m[:-1]).clamp(min=0)])
+    ids = torch.cumsum(starts, 0) - 1
+    return torch.where(mask, ids, torch.full_like(ids, -1))
+
+
+def smoothness_weights(T: int, wv: float, wa: float, starts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Squared weights of the first differences ``(T-1,)`` (x_{t+1} - x_t) and second differences ``(T-2,)``
+    (x_{t+2} - 2 x_{t+1} + x_t), zero where a difference would straddle a sequence start in ``starts`` (frame
+    indices where a new sequence begins, for several sequences solved as one batch)."""
+    cont = np.ones(max(T - 1, 0))
+    if starts is not None:
+        s = np.asarray(starts, dtype=np.int64)
+        s = s[(s > 0) & (s < T)]
+        cont[s - 1] = 0.0
+    return wv**2 * cont, wa**2 * (cont[1:] * cont[:-1] if T >= 3 else np.zeros(0))
+
+
+def _smooth_diag(mv: np.ndarray, ma: np.ndarray, T: int) -> np.ndarray:
+    """Diagonal ``(T,)`` of the smoothness matrix ``D1' diag(mv) D1 + D2' diag(ma) D2``."""
+    d = np.zeros(T)
+    d[:-1] += mv
+    d[1:] += mv
+    if T >= 3:
+        d[:-2] += ma
+        d[1:-1] += 4 * ma
+        d[2:] += ma
+    return d
+
+
+def _smooth_grad(x, mv, ma):
+    """``S x`` (numpy or torch ``x (T, n)``) for the smoothness matrix of :func:`_smooth_diag`."""
+    g = x * 0
+    if x.shape[0] >= 2:
+        v = (x[1:] - x[:-1]) * mv[:, None]
+        g[1:] += v
+        g[:-1] -= v
+    if x.shape[0] >= 3:
+        a = (x[2:] - 2 * x[1:-1] + x[:-2]) * ma[:, None]
+        g[2:] += a
+        g[1:-1] -= 2 * a
+        g[:-2] += a
+    return g
+
+
+class _Normal:
+    """Accumulates per-frame Gauss-Newton blocks ``H_t = sum J'J`` (T,n,n) and ``g_t = sum J'r`` (T,n)."""
+
+    def __init__(self, T: int, n: int) -> None:
+        self.H = torch.zeros(T, n, n, dtype=torch.float64)
+        self.g = torch.zeros(T, n, dtype=torch.float64)
+        self.cost = 0.0
+
+    def add(self, r: torch.Tensor, J: torch.Tensor) -> None:
+        """``r (T, M)``, ``J (T, M, n)``; rows already weighted (zero rows are inactive)."""
+        self.H += J.transpose(1, 2) @ J
+        self.g += (J.transpose(1, 2) @ r[..., None])[..., 0]
+        self.cost += float((r * r).sum())
+
+    def add_diag(self, cols: slice, r: torch.Tensor, w: torch.Tensor) -> None:
+        """Residuals ``r (T, m)`` = ``w * x[:, cols]`` + const with diagonal Jacobian ``w (T, m)``."""
+        idx = torch.arange(cols.start, cols.stop)
+        self.H[:, idx, idx] += w * w
+        self.g[:, cols] += w * r
+        self.cost += float((r * r).sum())
+
+    def add_rows(self, t: torch.Tensor, r: torch.Tensor, J: torch.Tensor) -> None:
+        """Sparse rows: frame ``t (M,)``, residual ``r (M,)``, Jacobian ``J (M, n)``."""
+        self.H.index_add_(0, t, J[:, :, None] * J[:, None, :])
+        self.g.index_add_(0, t, J * r[:, None])
+        self.cost += float((r * r).sum())
+
+
+def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol: float = 1e-3,
+               max_iter: int = 60) -> tuple[np.ndarray, int]:
+    """Solve ``(blockdiag(H) + S) d = -g`` (S: per-variable first/second-difference smoothness, which couples
+    frames t and t +- 1, 2) by conjugate gradients preconditioned with the exact per-frame blocks
+    ``H_t + diag(S)_t`` (inverted once, batched).  Numpy: its batched small matmuls measured 5x faster than
+    torch's here.  Returns (d (T, n), iterations)."""
+    T, n, _ = H.shape
+    P = H + _smooth_diag(mv, ma, T)[:, None, None] * np.eye(n)
+    Pinv = np.linalg.inv(P)
+
+    def matvec(v: np.ndarray) -> np.ndarray:
+        return np.matmul(H, v[..., None])[..., 0] + _smooth_grad(v, mv, ma)
+
+    def precond(v: np.ndarray) -> np.ndarray:
+        return np.matmul(Pinv, v[..., None])[..., 0]
+
+    b = -g
+    x = precond(b)
+    r = b - matvec(x)
+    z = precond(r)
+    p = z.copy()
+    rz = float(np.vdot(r, z))
+    bn = float(np.vdot(b, b)) ** 0.5 + 1e-30
+    it = 0
+    for it in range(1, max_iter + 1):
+        if float(np.vdot(r, r)) ** 0.5 <= tol * bn:
+            break
+        Ap = matvec(p)
+        alpha = rz / float(np.vdot(p, Ap))
+        x += alpha * p
+        r -= alpha * Ap
+        z = precond(r)
+        rz_new = float(np.vdot(r, z))
+        p = z + (rz_new / rz) * p
+        rz = rz_new
+    return x, it
+
+
+def _one_sided(value: torch.Tensor, limit: float) -> torch.Tensor:
+    """Active-set weight 1 where ``value < limit`` else 0."""
+    return (value < limit).to(value.dtype)
+
+
+def _stance_anchors(ps: torch.Tensor, run: list[torch.Tensor], drift: torch.Tensor) -> list[torch.Tensor]:
+    """Per foot, targets ``(T, S, 3)`` of the sole points ``ps (T, F, S, 3)``: the stance-run mean of xy plus the
+    source creep ``drift (T, F, 2)``, and z = 0; rows off stance are unused."""
+    T, nf, ns, _ = ps.shape
+    out = []
+    for f in range(nf):
+        ids = run[f]
+        m = (ids >= 0).to(ps.dtype)
+        nrun = max(int(ids.max()) + 1, 1)
+        sums = torch.zeros(nrun, ns, 2, dtype=ps.dtype).index_add_(0, ids.clamp(min=0), ps[:, f, :, :2] * m[:, None, None])
+        cnt = torch.zeros(nrun, dtype=ps.dtype).index_add_(0, ids.clamp(min=0), m)
+        mean = sums / cnt.clamp(min=1)[:, None, None]
+        xy = mean[ids.clamp(min=0)] + drift[:, f, None, :]
+        out.append(torch.cat([xy, torch.zeros(T, ns, 1, dtype=ps.dtype)], -1))
+    return out
+
+
+def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torch.Tensor, dict]:
+    """Retarget one sequence.  Returns ``x (T, 6+D)`` and a log of per-iteration costs."""
+    T, n, nd = prob.targets.shape[0], tree.num_vars, tree.num_dofs
+    lo, hi = tree.lower + cfg.limit_margin, tree.upper - cfg.limit_margin
+    if prob.x0 is not None:
+        x = prob.x0.clone()
+    else:
+        x = torch.zeros(T, n, dtype=torch.float64)
+        x[:, 0:3] = prob.targets[:, 0]
+    x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
+    nf, ns = prob.sole_local.shape[:2]
+    sole_body = prob.sole_body.repeat_interleave(ns)
+    sole_local = prob.sole_local.reshape(-1, 3)
+    run = [_run_ids(prob.stance[:, f]) for f in range(nf)]
+    log: list[float] = []
+    anchors = None
+    mv, ma = smoothness_weights(T, cfg.w_vel, cfg.w_acc, prob.starts)
+    mv_t, ma_t = torch.from_numpy(mv), torch.from_numpy(ma)
+    cg: list[int] = []
+    for _it in range(cfg.iterations):
+        fk = K.forward(tree, x, prob.root_ref)
+        ne = _Normal(T, n)
+        # keypoints
+        pk = K.points_world(fk, prob.kp_body, prob.kp_local)
+        Jk = K.point_jacobian(tree, fk, prob.kp_body, pk)
+        w = (cfg.w_keypoint * prob.kp_w)[None]  # (1,K,3)
+        ne.add(((pk - prob.targets) * w).reshape(T, -1), (Jk * w[..., None]).reshape(T, -1, n))
+        # stance: sole points planted and on the floor (z = 0).  The anchor of each stance run is the run mean
+        # of the sole points after the warm-up iterations (feet then follow the scaled source feet), frozen so
+        # the rest is a fixed-target least-squares problem.
+        ps = K.points_world(fk, sole_body, sole_local).reshape(T, nf, ns, 3)
+        if _it == cfg.warmup_iterations:
+            anchors = _stance_anchors(ps, run, prob.stance_drift)
+        if anchors is not None:
+            Js = K.point_jacobian(tree, fk, sole_body, ps.reshape(T, -1, 3)).reshape(T, nf, ns, 3, n)
+            for f in range(nf):
+                ww = cfg.w_stance * (run[f] >= 0).to(torch.float64)[:, None, None]
+                ne.add(((ps[:, f] - anchors[f]) * ww).reshape(T, -1), (Js[:, f] * ww[..., None]).reshape(T, -1, n))
+        # floor: every collision point above z = 0 (sparse active set)
+        pc = K.points_world(fk, prob.col_body, prob.col_local)
+        tt, pp = torch.nonzero(pc[..., 2] < 0.0, as_tuple=True)
+        if len(tt):
+            J = K.point_jacobian_rows(tree, K.take_frames(fk, tt), prob.col_body[pp], pc[tt, pp])
+            ne.add_rows(tt, cfg.w_floor * pc[tt, pp, 2], cfg.w_floor * J[:, 2])
+        # hand contact in the object frame
+        if prob.hand_contact.any():
+            ph = pk[:, prob.hand_kp]
+            ww = cfg.w_hand * prob.hand_contact.to(torch.float64)[..., None]
+            ne.add(((ph - prob.hand_target) * ww).reshape(T, -1), (Jk[:, prob.hand_kp] * ww[..., None]).reshape(T, -1, n))
+        # object non-penetration through the SDF (sparse active set)
+        if prob.sdf is not None:
+            local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot  # object frame, row vectors
+            near = torch.nonzero((local * local).sum(-1) < prob.obj_radius**2, as_tuple=True)
+            sd_near, grad_near = prob.sdf(local[near])
+            keep = sd_near < cfg.object_margin
+            tt, pp = near[0][keep], near[1][keep]
+            sd = torch.zeros(T, pc.shape[1], dtype=torch.float64)
+            grad = torch.zeros(T, pc.shape[1], 3, dtype=torch.float64)
+            sd[tt, pp], grad[tt, pp] = sd_near[keep], grad_near[keep]
+            if len(tt):
+                J = K.point_jacobian_rows(tree, K.take_frames(fk, tt), prob.col_body[pp], pc[tt, pp])
+                nw = torch.einsum("mij,mj->mi", prob.obj_rot[tt], grad[tt, pp])  # world gradient
+                ne.add_rows(tt, cfg.w_object * (sd[tt, pp] - cfg.object_margin),
+                            cfg.w_object * torch.einsum("mi,min->mn", nw, J))
+        # self-collision sphere pairs (sparse active set)
+        if prob.self_pairs is not None:
+            ab, al, ar, bb, bl, br = prob.self_pairs
+            pa, pb = K.points_world(fk, ab, al), K.points_world(fk, bb, bl)
+            dv = pa - pb
+            dist = (dv * dv).sum(-1).sqrt().clamp(min=1e-9)
+            gap = dist - ar - br
+            tt, qq = torch.nonzero(gap < cfg.self_margin, as_tuple=True)
+            if len(tt):
+                rows = K.take_frames(fk, tt)
+                u = dv[tt, qq] / dist[tt, qq, None]
+                Jd = torch.einsum("mi,min->mn", u, K.point_jacobian_rows(tree, rows, ab[qq], pa[tt, qq])
+                                  - K.point_jacobian_rows(tree, rows, bb[qq], pb[tt, qq]))
+                ne.add_rows(tt, cfg.w_self * (gap[tt, qq] - cfg.self_margin), cfg.w_self * Jd)
+        # joint-limit awareness: one-sided pull back inside [lo + band, hi - band] so the Gauss-Newton step
+        # redistributes motion to free joints instead of pushing into a limit it will be clamped at
+        over = torch.clamp(x[:, 6:] - (hi - cfg.limit_band), min=0) + torch.clamp(x[:, 6:] - (lo + cfg.limit_band), max=0)
+        ne.add_diag(slice(6, n), cfg.w_limit * over, cfg.w_limit * (over != 0).to(torch.float64))
+        # priors: dofs towards zero, root rotation correction towards the source pelvis
+        ne.add_diag(slice(6, n), cfg.w_dof_prior * x[:, 6:], torch.full_like(x[:, 6:], cfg.w_dof_prior))
+        ne.add_diag(slice(3, 6), cfg.w_rot_prior * x[:, 3:6], torch.full_like(x[:, 3:6], cfg.w_rot_prior))
+        sg = _smooth_grad(x, mv_t, ma_t)
+        log.append(ne.cost + float((x * sg).sum()))
+        H = ne.H + cfg.damping * torch.eye(n, dtype=torch.float64)
+        d, cg_it = _solve_pcg(H.numpy(), (ne.g + sg).numpy(), mv, ma)
+        d = torch.from_numpy(d)
+        cg.append(cg_it)
+        norm = (d * d).sum(-1, keepdim=True).sqrt()
+        d = d * torch.clamp(cfg.max_step / norm.clamp(min=1e-12), max=1.0)
+        x = x + d
+        x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
+    return x, {"cost": log, "cg_iterations": cg}
