@@ -42,7 +42,7 @@ def synthetic_arrays(model_type: str, *, num_shape_dirs: int | None = None, seed
     V, F, nsd = OFFICIAL_SIZES[model_type]
     nsd = num_shape_dirs or nsd
     rng = np.random.default_rng(seed)
-    v, f, w, Jr, bone = build_mesh(model_type, V, F)
+    v, f, w, Jr, axis_point = build_mesh(model_type, V, F)
     par = sk.PARENTS[model_type]
     nj = len(par)
     J = Jr @ v
@@ -50,8 +50,7 @@ def synthetic_arrays(model_type: str, *, num_shape_dirs: int | None = None, seed
     # 0: height (uniform scale about the lowest point), 1: girth (radial from the nearest joint's bone axis)
     floor = np.array([J[0, 0], v[:, 1].min(), J[0, 2]])
     sd[:, :, 0] = 0.06 * (v - floor)
-    own = np.argmax(w, axis=1)
-    sd[:, :, 1] = 0.1 * (v - J[own])
+    sd[:, :, 1] = 0.1 * (v - axis_point)  # joint rings are centred on the axis: joints do not move
     # 2..: per-bone length changes propagated down the tree (keeps the skeleton connected), decaying with index
     n_len = min(nsd, 300 if model_type == "smplx" else nsd)
     for k in range(2, n_len):

@@ -133,7 +133,9 @@ def _capsules(model_type: str) -> list[Capsule]:
 
 
 def build_mesh(model_type: str, num_vertices: int, num_faces: int, seed: int = 0):
-    """The synthetic template: (v (V,3) m, f (F,3) int64, weights (V,J), J_regressor (J,V), bone id per vertex).
+    """The synthetic template: v (V,3) m, f (F,3) int64, weights (V,J), J_regressor (J,V), axis point (V,3) m.
+
+    The axis point is each vertex's foot on its capsule's axis (``v - axis_point`` is the outward radial).
 
     Exactly ``num_vertices`` / ``num_faces``; raises ValueError when the face budget cannot be met.
     """
@@ -189,8 +191,13 @@ def build_mesh(model_type: str, num_vertices: int, num_faces: int, seed: int = 0
     for j in range(nj):
         ring = joint_rings[j]
         Jr[j, ring] = 1.0 / len(ring)
-    w = _weights(caps, np.concatenate(ts), np.concatenate(bone_of), nj)
-    return v, faces, w, Jr, np.concatenate(bone_of)
+    bone = np.concatenate(bone_of)
+    t = np.concatenate(ts)
+    w = _weights(caps, t, bone, nj)
+    a = np.array([c.a for c in caps])[bone]
+    b = np.array([c.b for c in caps])[bone]
+    axis_point = a + np.clip(t, 0, 1)[:, None] * (b - a)  # nearest point on the own bone's axis
+    return v, faces, w, Jr, axis_point
 
 
 def _bridge(caps, v, faces, bone_of, names, num_faces):
