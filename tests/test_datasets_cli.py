@@ -1,0 +1,68 @@
+"""``interprior convert ...`` end to end: real InterMimic files, exit codes, report, a missing body model."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from interprior.cli import app
+from interprior.datasets.fixtures.interact import write_interact
+from interprior.reference.io import open_reference
+from tests.conftest import fixture_path
+
+runner = CliRunner()
+
+
+def test_convert_intermimic_real_files(tmp_path):
+    src = fixture_path("intermimic", "OMOMO_new")
+    out = tmp_path / "im.h5"
+    res = runner.invoke(app, ["convert", "intermimic", str(src), "--out", str(out), "--canonicalize-heading"])
+    assert res.exit_code == 0, res.output
+    with open_reference(out) as ref:
+        assert sorted(ref.sequence_ids) == ["intermimic:OMOMO_new:sub2_largetable_000",
+                                            "intermimic:OMOMO_new:sub2_woodchair_010"]
+        assert set(ref.objects) == {"largetable", "woodchair"}
+        seq = ref.read_sequence("intermimic:OMOMO_new:sub2_largetable_000")
+        np.testing.assert_allclose(seq.human.root_pos[0, :2], 0, atol=1e-5)
+    from interprior.reference.validate import validate_file
+
+    report = validate_file(out)
+    assert report.ok, report.errors
+    # a rerun skips everything and still exits 0
+    res = runner.invoke(app, ["convert", "intermimic", str(src), "--out", str(out), "--canonicalize-heading"])
+    assert res.exit_code == 0 and "2 already done" in res.output.replace("\n", " ")
+
+
+def test_one_bad_sequence_exit_code_and_report(tmp_path):
+    write_interact(tmp_path, "behave", num_sequences=3, num_frames=20)
+    bad = sorted((tmp_path / "behave" / "sequences").iterdir())[1]
+    (bad / "object.npz").write_bytes(b"PK\x03\x04 truncated")
+    out = tmp_path / "c.h5"
+    res = runner.invoke(app, ["convert", "interact", str(tmp_path / "behave"), "--out", str(out), "--jobs", "1"])
+    assert res.exit_code == 1
+    rep = json.loads((tmp_path / "c.h5.report.json").read_text())
+    assert rep["counts"] == {"done": 2, "skipped": 0, "failed": 1}
+    (fail,) = rep["failures"]
+    assert fail["file"].endswith("object.npz") and "corrupt" in fail["reason"]
+    with open_reference(out) as ref:
+        assert len(ref.sequence_ids) == 2  # the good sequences are all there
+
+
+def test_missing_body_model_is_a_clear_error(tmp_path):
+    write_interact(tmp_path, "behave", num_sequences=1, num_frames=10)
+    empty = tmp_path / "models"
+    (empty / "smplh").mkdir(parents=True)
+    out = tmp_path / "c.h5"
+    res = runner.invoke(app, ["convert", "interact", str(tmp_path / "behave"), "--out", str(out),
+                              "--body-models", str(empty)])
+    assert res.exit_code == 1
+    (fail,) = json.loads((tmp_path / "c.h5.report.json").read_text())["failures"]
+    assert "smplh" in (fail["field"] or "") and str(empty) in fail["file"]
+    assert not out.exists()
+
+
+def test_bad_source_folder_exits_2(tmp_path):
+    res = runner.invoke(app, ["convert", "behave", str(tmp_path), "--out", str(tmp_path / "x.h5")])
+    assert res.exit_code == 2 and "sequences" in res.output
