@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 
 import numpy as np
+from interprior.datasets.fixtures.interact import write_interact
 from typer.testing import CliRunner
 
 from interprior.cli import app
-from interprior.datasets.fixtures.interact import write_interact
 from interprior.reference.io import open_reference
 from tests.conftest import fixture_path
 
