@@ -26,6 +26,7 @@ STAGES: list[str] = [
     "interprior.demo:stage_validate",  # interprior validate
     "interprior.demo:stage_info",  # interprior info
     "interprior.demo:stage_show",  # interprior show -> demo_out/reference.png
+    "interprior.datasets.demo:stage_convert",  # the clip in the InterAct npz layout -> interprior convert
 ]
 
 
