@@ -20,10 +20,15 @@ from interprior.retarget.keypoints import KeypointMap, keypoint_map
 #: thighs, hands against each other, and the two shanks/feet.  Each body is represented by its collision surface
 #: samples treated as small spheres (:data:`SELF_RADIUS`).
 SELF_PAIRS = (
-    ("{s}_wrist_yaw_link", "torso_link"), ("{s}_wrist_yaw_link", "pelvis"), ("{s}_elbow_link", "torso_link"),
-    ("{s}_wrist_yaw_link", "{s}_hip_yaw_link"), ("left_wrist_yaw_link", "right_wrist_yaw_link"),
+    ("{s}_shoulder_yaw_link", "torso_link"), ("{s}_elbow_link", "torso_link"), ("{s}_wrist_roll_link", "torso_link"),
+    ("{s}_wrist_pitch_link", "torso_link"), ("{s}_wrist_yaw_link", "torso_link"), ("{s}_wrist_yaw_link", "pelvis"),
+    ("{s}_elbow_link", "pelvis"), ("{s}_wrist_yaw_link", "{s}_shoulder_pitch_link"),
+    ("{s}_wrist_yaw_link", "{s}_hip_yaw_link"), ("{s}_wrist_yaw_link", "{s}_hip_roll_link"),
+    ("left_wrist_yaw_link", "right_wrist_yaw_link"), ("left_wrist_pitch_link", "right_wrist_yaw_link"),
+    ("right_wrist_pitch_link", "left_wrist_yaw_link"),
     ("left_knee_link", "right_knee_link"), ("left_ankle_roll_link", "right_ankle_roll_link"),
     ("left_knee_link", "right_ankle_roll_link"), ("right_knee_link", "left_ankle_roll_link"),
+    ("left_hip_yaw_link", "right_hip_yaw_link"),
 )  # fmt: skip
 
 
@@ -50,7 +55,7 @@ class RobotModel:
 def proxy_spheres(prims, tree: K.KinematicTree) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sphere proxies ``(body (Q,), centre (Q,3) m in the body frame, radius (Q,) m)`` of collision primitives
     (:class:`interprior.embodiments.CollisionPrimitive`): capsules/cylinders as 3 spheres along their axis, boxes as
-    3 spheres of the smallest half-extent along their longest axis, spheres as themselves."""
+    spheres of the smallest half-extent on a grid spaced at most that radius, spheres as themselves."""
     from interprior.geometry import rotations as R
 
     body, cen, rad = [], [], []
@@ -60,13 +65,13 @@ def proxy_spheres(prims, tree: K.KinematicTree) -> tuple[np.ndarray, np.ndarray,
             r, h = p.size[0], p.size[1]
             local = np.array([[0, 0, -h], [0, 0, 0], [0, 0, h]], np.float64)
             rr = np.full(3, r)
-        elif p.kind == "box":
+        elif p.kind == "box":  # spheres of the smallest half-extent on a grid over the two larger axes
             half = np.asarray(p.size, np.float64)
-            ax = int(np.argmax(half))
             r = float(half.min())
-            local = np.zeros((3, 3))
-            local[:, ax] = [-(half[ax] - r), 0.0, half[ax] - r]
-            rr = np.full(3, r)
+            axes = [np.linspace(-(h - r), h - r, int(np.ceil((h - r) / r)) + 1) if h > r else np.zeros(1)
+                    for h in half]  # fmt: skip
+            local = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+            rr = np.full(len(local), r)
         elif p.kind == "sphere":
             local, rr = np.zeros((1, 3)), np.array([p.size[0]])
         else:
@@ -142,13 +147,14 @@ def object_sdf_grid(mesh, spacing: float = 0.01, pad: float = 0.05):
 
 
 def sdf_function(grid):
-    """Solver-side distance callable: object-frame points ``(M,3)`` float64 torch -> ``(sd (M,), grad (M,3))``
+    """Solver-side distance callable: object-frame points ``(M,3)`` float64 torch (and, unused here, their frame
+    indices ``(M,)``) -> ``(sd (M,), grad (M,3))``
     with ``grad`` the unit outward gradient (from the nearest-surface vector: ``-sign(sd) vec/|vec|``)."""
     from interprior.geometry.sdf import query_sdf
 
     g = grid.to("cpu")
 
-    def fn(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def fn(points: torch.Tensor, frames: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         with torch.no_grad():
             sd, vec = query_sdf(g, points.to(torch.float32))
         sd, vec = sd.to(torch.float64), vec.to(torch.float64)

@@ -32,7 +32,8 @@ import torch
 
 from interprior.retarget import kinematics as K
 
-SdfFn = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]  # object-frame points -> (sd, grad)
+#: object-frame points (M,3) and their frame indices (M,) -> (signed distance (M,) m, unit outward gradient (M,3))
+SdfFn = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
 
 
 @dataclass
@@ -49,8 +50,8 @@ class SolverConfig:
     self_margin: float = 0.01  # m
     w_dof_prior: float = 0.03
     w_rot_prior: float = 0.05
-    w_vel: float = 0.05  # per frame difference (m or rad)
-    w_acc: float = 0.4
+    w_vel: float = 0.2  # per frame difference (m or rad)
+    w_acc: float = 1.5
     damping: float = 1e-4
     max_step: float = 0.6  # rad/m per frame and iteration (trust region)
     limit_margin: float = 1e-4  # rad inside the joint range
@@ -283,7 +284,7 @@ def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torc
         if prob.sdf is not None:
             local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot  # object frame, row vectors
             near = torch.nonzero((local * local).sum(-1) < prob.obj_radius**2, as_tuple=True)
-            sd_near, grad_near = prob.sdf(local[near])
+            sd_near, grad_near = prob.sdf(local[near], near[0])
             keep = sd_near < cfg.object_margin
             tt, pp = near[0][keep], near[1][keep]
             sd = torch.zeros(T, pc.shape[1], dtype=torch.float64)

@@ -1,0 +1,194 @@
+"""Retarget reference sequences to a robot: batches of sequences -> one solve -> G1 reference sequences.
+
+:func:`retarget_sequences` is the in-memory entry point (sequences + their body names + object meshes -> robot
+sequences with metrics); :func:`retarget_file` drives a whole reference file through ``interprior.jobs`` (resumable,
+parallel, a failing batch never stops the others) and writes the report.
+
+Output sequences (embodiment ``g1``): ``human/dof_pos (T, 29)`` rad in the embodiment's dof order, root and body
+states from MuJoCo forward kinematics of the compiled embodiment model (world, m, wxyz), the object track with
+its trajectory scaled horizontally like the human (object size unchanged, see :mod:`interprior.retarget.scaling`),
+and ``contact/*`` recomputed on the robot bodies by :mod:`interprior.features`.  ``meta.extra`` records the scale,
+its rule, the method and the metrics (JSON).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+
+from interprior.geometry import rotations as R
+from interprior.reference.schema import Sequence, SequenceMeta, human_from_poses, object_from_poses
+from interprior.retarget import kinematics as K
+from interprior.retarget import solver as SV
+from interprior.retarget import targets as TG
+from interprior.retarget.robot import RobotModel, load_robot, object_sdf_grid
+from interprior.retarget.scaling import ScalingConfig
+
+RETARGET_VERSION = 1
+
+
+@dataclass
+class RetargetConfig:
+    robot: str = "g1"
+    method: str = "ours"  # ours | gmr (the baseline of benchmarks/bench_retarget.py)
+    scaling: ScalingConfig = field(default_factory=ScalingConfig)
+    targets: TG.TargetConfig = field(default_factory=TG.TargetConfig)
+    solver: SV.SolverConfig = field(default_factory=SV.SolverConfig)
+    sdf_spacing: float = 0.01  # m, object SDF grid when the asset has none
+    batch_frames: int = 3000  # sequences are solved together up to this many frames
+    contacts: bool = True  # recompute contact/* on the robot
+    metrics: bool = True
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RetargetConfig:
+        d = dict(d)
+        return cls(scaling=ScalingConfig(**d.pop("scaling", {})), targets=TG.TargetConfig(**d.pop("targets", {})),
+                   solver=SV.SolverConfig(**d.pop("solver", {})), **d)  # fmt: skip
+
+
+@dataclass
+class Retargeted:
+    sequence: Sequence
+    metrics: dict
+    seconds: float
+
+
+def concat_problems(probs: list[SV.Problem]) -> SV.Problem:
+    """One batched problem over several sequences: per-frame tensors concatenated, sequence starts recorded so
+    the smoothness terms never couple two sequences; per-sequence objects through per-frame SDF callables."""
+    if len(probs) == 1:
+        return probs[0]
+    per_frame = ("targets", "root_ref", "stance", "stance_drift", "hand_contact", "hand_target")
+    kw = {k: torch.cat([getattr(p, k) for p in probs]) for k in per_frame}
+    lens = [p.targets.shape[0] for p in probs]
+    starts = np.cumsum([0] + lens[:-1])
+    first = probs[0]
+    kw |= {k: getattr(first, k) for k in ("kp_body", "kp_local", "kp_w", "sole_body", "sole_local", "hand_kp",
+                                          "col_body", "col_local", "self_pairs")}  # fmt: skip
+    with_obj = [p for p in probs if p.sdf is not None]
+    if with_obj:
+        eye = torch.eye(3, dtype=torch.float64)
+        kw["obj_pos"] = torch.cat([p.obj_pos if p.sdf is not None else torch.full((n, 3), 1e6, dtype=torch.float64)
+                                   for p, n in zip(probs, lens, strict=True)])  # fmt: skip
+        kw["obj_rot"] = torch.cat([p.obj_rot if p.sdf is not None else eye.expand(n, 3, 3)
+                                   for p, n in zip(probs, lens, strict=True)])  # fmt: skip
+        owner = torch.from_numpy(np.repeat(np.arange(len(probs)), lens))
+        fns = [p.sdf for p in probs]
+
+        def sdf(points: torch.Tensor, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            sd = torch.full((len(points),), 1e3, dtype=torch.float64)
+            grad = torch.zeros(len(points), 3, dtype=torch.float64)
+            who = owner[frames]
+            for i, fn in enumerate(fns):
+                m = who == i
+                if fn is not None and m.any():
+                    sd[m], grad[m] = fn(points[m], frames[m])
+            return sd, grad
+
+        kw["sdf"] = sdf
+        kw["obj_radius"] = max(p.obj_radius for p in with_obj)
+    return SV.Problem(**kw, starts=starts, info={"parts": [p.info for p in probs], "lengths": lens})
+
+
+def _mujoco_fk(robot: RobotModel, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World body positions ``(T, B, 3)`` m and orientations ``(T, B, 4)`` wxyz by ``mj_kinematics``."""
+    import mujoco
+
+    m, d = robot.model, mujoco.MjData(robot.model)
+    pos = np.empty((len(qpos), m.nbody - 1, 3))
+    quat = np.empty((len(qpos), m.nbody - 1, 4))
+    for t, q in enumerate(qpos):  # ~3 us per frame in MuJoCo; the solver itself never calls MuJoCo
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pos[t], quat[t] = d.xpos[1:], d.xquat[1:]
+    return pos, quat
+
+
+def robot_sequence(x: torch.Tensor, root_ref: torch.Tensor, source: Sequence, info: dict, robot: RobotModel,
+                   method: str) -> Sequence:
+    """The robot reference for solution ``x (T, 6+D)`` of ``source`` (see the module docstring)."""
+    rot = root_ref @ K.so3_exp(x[:, 3:6])
+    quat = R.quat_standardize(R.matrix_to_quat(rot.numpy()))
+    q = x[:, 6:].numpy()
+    qpos = np.concatenate([x[:, 0:3].numpy(), quat, q], 1)
+    bpos, bquat = _mujoco_fk(robot, qpos)
+    fps = source.fps
+    human = human_from_poses(bpos, bquat, fps, dof_pos=q.astype(np.float32))
+    obj = object_from_poses(info["object_pos"], source.object.quat, fps)
+    sc = info["scale"]
+    extra = dict(source.meta.extra or {})
+    extra.update(retarget_method=method, retarget_version=RETARGET_VERSION, retarget_scale=float(sc["scale"]),
+                 retarget_scale_rule=str(sc["rule"]), retarget_source_embodiment=source.meta.embodiment,
+                 retarget_center_xy=json.dumps(info["center_xy"]))  # fmt: skip
+    meta = SequenceMeta(**{**asdict(source.meta), "embodiment": robot.name, "extra": extra})
+    return Sequence(sequence_id=source.sequence_id, meta=meta, human=human, object=obj, contact=None)
+
+
+def _contacts(seq: Sequence, robot: RobotModel, mesh, grid):
+    from interprior.features.body_surface import surface_from_mjmodel
+    from interprior.features.compute import compute_contacts, grid_geometry
+
+    surf = surface_from_mjmodel(robot.model, list(robot.tree.body_names))
+    return compute_contacts(seq, surf, grid_geometry(grid, np.asarray(mesh.vertices)))
+
+
+def retarget_sequences(
+    seqs: list[Sequence],
+    body_names: list[list[str]],
+    meshes: dict,
+    cfg: RetargetConfig | None = None,
+    grids: dict | None = None,
+) -> list[Retargeted]:
+    """Retarget ``seqs`` (human references whose bodies are ``body_names[i]``) to ``cfg.robot``; ``meshes`` maps
+    object ids to :class:`~interprior.reference.schema.ObjectMesh` (missing: no object terms).  ``grids`` caches
+    object SdfGrids by id (filled in place).  All sequences are solved in one batched problem."""
+    import time
+
+    cfg = cfg or RetargetConfig()
+    robot = load_robot(cfg.robot)
+    grids = {} if grids is None else grids
+    t0 = time.process_time()
+    for s in seqs:
+        oid = s.meta.object_id
+        if oid in meshes and oid not in grids:
+            grids[oid] = object_sdf_grid(meshes[oid], cfg.sdf_spacing)
+    t_grid = time.process_time() - t0
+    probs, xs = [], []
+    t0 = time.process_time()
+    if cfg.method == "ours":
+        probs = [TG.build_problem(s, n, robot, cfg.scaling, cfg.targets, grids.get(s.meta.object_id))
+                 for s, n in zip(seqs, body_names, strict=True)]  # fmt: skip
+        x, _log = SV.solve(robot.tree, concat_problems(probs), cfg.solver)
+        xs = torch.split(x, [p.targets.shape[0] for p in probs])
+    elif cfg.method == "gmr":
+        from interprior.retarget.baseline_gmr import gmr_retarget
+
+        for s, n in zip(seqs, body_names, strict=True):
+            p = TG.build_problem(s, n, robot, cfg.scaling, cfg.targets, grids.get(s.meta.object_id))
+            probs.append(p)
+            xs.append(gmr_retarget(s, n, robot, p))
+    else:
+        raise ValueError(f"RetargetConfig.method must be ours|gmr, got {cfg.method!r}")
+    t_solve = time.process_time() - t0
+    out = []
+    for s, n, p, x in zip(seqs, body_names, probs, xs, strict=True):
+        seq = robot_sequence(x, p.root_ref, s, p.info, robot, cfg.method)
+        grid = grids.get(s.meta.object_id)
+        if cfg.contacts and grid is not None:
+            seq.contact = _contacts(seq, robot, meshes[s.meta.object_id], grid)
+        m = {}
+        if cfg.metrics:
+            from interprior.retarget.metrics import retarget_metrics
+
+            m = retarget_metrics(seq, s, n, robot, grid, cfg.targets)
+            seq.meta.extra["retarget_metrics"] = json.dumps(m)
+        share = s.num_frames / max(sum(q.num_frames for q in seqs), 1)
+        out.append(Retargeted(seq, m, share * t_solve))
+    del t_grid
+    return out
