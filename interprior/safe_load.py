@@ -34,12 +34,13 @@ ALLOWED_GLOBALS: frozenset[tuple[str, str]] = frozenset({
     ("builtins", "object"), ("builtins", "set"), ("builtins", "frozenset"), ("builtins", "slice"),
     ("builtins", "complex"), ("builtins", "bytearray"), ("builtins", "range"), ("builtins", "dict"),
     ("builtins", "list"), ("builtins", "tuple"), ("builtins", "str"), ("builtins", "int"), ("builtins", "float"),
-    ("builtins", "bool"), ("builtins", "bytes"), ("__builtin__", "object"), ("__builtin__", "set"),
+    ("builtins", "bool"), ("builtins", "bytes"),
     ("collections", "OrderedDict"), ("_codecs", "encode"),
     *(("scipy.sparse." + m, c) for m in ("csc", "_csc", "csr", "_csr", "coo", "_coo")
       for c in ("csc_matrix", "csr_matrix", "coo_matrix")),
     ("joblib.numpy_pickle", "NumpyArrayWrapper"), ("sklearn.externals.joblib.numpy_pickle", "NumpyArrayWrapper"),
 })  # fmt: skip
+ALLOWED_GLOBALS = ALLOWED_GLOBALS | {("__builtin__", n) for m, n in ALLOWED_GLOBALS if m == "builtins"}
 _NUMPY_DTYPE_MODULES = ("numpy", "numpy.dtypes")
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import h5py
 import numpy as np
 import torch
 import torch.utils.data
@@ -80,11 +81,8 @@ class InMemoryCorpus:
             total = int(lengths.sum())
             out, static = {}, {}
             for key in keys:
-                missing = [i for i, g in zip(ids, groups) if key not in g]
-                if missing:
-                    raise InputError(path, f"sequences/{missing[0]}/{key}", f"missing in {len(missing)} sequence(s)")
                 if key in STATIC_FIELDS:
-                    static[key] = [g[key][()] for g in groups]
+                    static[key] = [_read(path, ids[k], g, key) for k, g in enumerate(groups)]
                     continue
                 ds0 = groups[0][key]
                 out[key] = np.empty((total,) + ds0.shape[1:], dtype=ds0.dtype)
@@ -93,14 +91,21 @@ class InMemoryCorpus:
                 from rich.progress import track
 
                 it = track(it, description="load corpus", transient=True)
+            names = [(key, key.encode()) for key in out]
             for k in it:
                 a, b = int(starts[k]), int(starts[k] + lengths[k])
-                for key, arr in out.items():
-                    ds = groups[k][key]
-                    if ds.shape[1:] != arr.shape[1:]:
-                        raise InputError(path, f"sequences/{ids[k]}/{key}",
-                                         f"shape {ds.shape} does not match {arr.shape[1:]} of the other sequences")
-                    ds.read_direct(arr, dest_sel=np.s_[a:b])
+                gid = groups[k].id
+                for key, bkey in names:  # low-level ids: no per-call wrapper overhead
+                    try:
+                        dsid = h5py.h5d.open(gid, bkey)
+                    except KeyError as exc:
+                        raise InputError(path, f"sequences/{ids[k]}/{key}", "missing (pass fields=... to load "
+                                                                           "only fields every sequence has)") from exc
+                    dest = out[key][a:b]
+                    if dsid.shape != dest.shape or dsid.dtype != dest.dtype:
+                        raise InputError(path, f"sequences/{ids[k]}/{key}", f"shape {dsid.shape} {dsid.dtype} does "
+                                         f"not match {dest.shape[1:]} {dest.dtype} of the other sequences")
+                    dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, dest)
             emb_name = metas[0].embodiment
             emb = ref.embodiments.get(emb_name)
             return cls(ids, starts, lengths, out, metas, emb, ref.fps, static)
@@ -166,9 +171,18 @@ class InMemoryCorpus:
 
 
 def _common_fields(groups) -> tuple[str, ...]:
+    """Fields of the first sequence that the others have too (checked on a sample of up to 64 for speed;
+    a sequence missing one of them raises while loading)."""
     from interprior.reference.io import SEQUENCE_DTYPES
 
-    return tuple(k for k in SEQUENCE_DTYPES if all(k in g for g in groups))
+    sample = groups[:: max(1, len(groups) // 64)]
+    return tuple(k for k in SEQUENCE_DTYPES if all(k in g for g in sample))
+
+
+def _read(path, sid: str, g, key: str) -> np.ndarray:
+    if key not in g:
+        raise InputError(path, f"sequences/{sid}/{key}", "missing")
+    return g[key][()]
 
 
 class WindowDataset(torch.utils.data.Dataset):

@@ -43,6 +43,15 @@ SEQUENCE_DTYPES: dict[str, np.dtype] = {
     "contact/body": np.dtype(np.int8), "contact/object": np.dtype(np.int8), "contact/ground": np.dtype(np.int8),
     "contact/signed_distance": np.dtype(np.float32), "contact/nearest": np.dtype(np.float32),
 }  # fmt: skip
+#: Required size of the last axis, by ``group/name`` (fields not listed have free trailing axes).
+LAST_DIM: dict[str, int] = {
+    "human/root_pos": 3, "human/root_quat": 4, "human/body_pos": 3, "human/body_quat": 4, "human/body_lin_vel": 3,
+    "human/body_ang_vel": 3, "human/smpl_pose": 3, "human/smpl_trans": 3, "object/pos": 3, "object/quat": 4,
+    "object/lin_vel": 3, "object/ang_vel": 3, "contact/nearest": 3,
+}  # fmt: skip
+#: Datasets whose second axis is the embodiment's bodies.
+PER_BODY = frozenset({"human/body_pos", "human/body_quat", "human/body_lin_vel", "human/body_ang_vel",
+                      "contact/body", "contact/signed_distance", "contact/nearest", "contact/ground"})
 #: Sequence datasets whose first axis is time (everything except ``human/betas``).
 STATIC_FIELDS = frozenset({"human/betas"})
 _NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-+:@ ]*$")
@@ -64,6 +73,13 @@ def filter_kwargs(compression: str) -> dict:
     raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
 
 
+def chunk_frames(num_frames: int) -> int:
+    """Frames per chunk: at most :data:`CHUNK_FRAMES`, balanced so the last chunk is nearly full (e.g. 250
+    frames -> 4 chunks of 63, not 4 of 64 with 6 frames of padding)."""
+    n = -(-num_frames // CHUNK_FRAMES)
+    return -(-num_frames // n)
+
+
 def check_name(path, kind: str, name: str) -> str:
     """Refuse names that cannot be an HDF5 link name (``/``) or collide with internal names."""
     if not isinstance(name, str) or not _NAME_RE.match(name) or name.startswith(HIDDEN_PREFIX):
@@ -76,7 +92,7 @@ def write_time_dataset(group: h5py.Group, name: str, data: np.ndarray, compressi
     data = np.ascontiguousarray(data)
     kw = filter_kwargs(compression) if data.size else {}
     if data.ndim >= 1 and num_frames is not None and data.shape[0] == num_frames and data.size:
-        kw["chunks"] = (min(num_frames, CHUNK_FRAMES),) + data.shape[1:]
+        kw["chunks"] = (chunk_frames(num_frames),) + data.shape[1:]
     elif data.size and kw:
         kw["chunks"] = data.shape
     return group.create_dataset(name, data=data, **kw)
@@ -257,18 +273,15 @@ def check_sequence_arrays(path, seq: S.Sequence, arrays: dict[str, np.ndarray], 
     if T < 1:
         raise InputError(path, f"sequences/{seq.sequence_id}/human/root_pos", "a sequence needs >= 1 frame")
     B = num_bodies if num_bodies is not None else seq.human.body_pos.shape[1]
-    last = {"pos": 3, "quat": 4, "vel": 3}
     for key, arr in arrays.items():
         field = f"sequences/{seq.sequence_id}/{key}"
         if key in STATIC_FIELDS:
             continue
-        if arr.shape[0] != T:
+        if arr.ndim == 0 or arr.shape[0] != T:
             raise InputError(path, field, f"first axis must be num_frames={T}, got shape {arr.shape}")
-        if key.startswith("human/body") or key in ("contact/body", "contact/signed_distance", "contact/nearest",
-                                                   "contact/ground"):
-            if arr.ndim < 2 or arr.shape[1] != B:
-                raise InputError(path, field, f"second axis must be the embodiment's {B} bodies, got {arr.shape}")
-        want = next((n for suffix, n in last.items() if key.endswith(suffix)), None)
+        if key in PER_BODY and (arr.ndim < 2 or arr.shape[1] != B):
+            raise InputError(path, field, f"second axis must be the embodiment's {B} bodies, got {arr.shape}")
+        want = LAST_DIM.get(key)
         if want is not None and arr.shape[-1] != want:
             raise InputError(path, field, f"last axis must be {want}, got shape {arr.shape}")
 
@@ -397,6 +410,8 @@ class ReferenceFile:
         return int(self._group(seq_id).attrs["num_frames"])
 
     def _datasets(self, seq_id: str) -> tuple:
+        """Cached per-sequence handles: (meta, num_frames, [(key, low-level dataset id, shape, dtype, timed)],
+        contact attrs).  Low-level ``h5py.h5d`` ids skip the high-level wrappers' per-call overhead."""
         h = self._handles.get(seq_id)
         if h is None:
             g = self._group(seq_id)
@@ -406,7 +421,8 @@ class ReferenceFile:
                 if grp in g:
                     for name, ds in g[grp].items():
                         if isinstance(ds, h5py.Dataset) and not name.startswith(HIDDEN_PREFIX):
-                            dsets.append((f"{grp}/{name}", ds, f"{grp}/{name}" not in STATIC_FIELDS))
+                            key = f"{grp}/{name}"
+                            dsets.append((key, ds.id, ds.shape, ds.dtype, key not in STATIC_FIELDS and ds.ndim > 0))
             contact_attrs = read_attrs(g["contact"]) if "contact" in g else {}
             h = (meta, int(g.attrs["num_frames"]), dsets, contact_attrs)
             self._handles[seq_id] = h
@@ -419,18 +435,29 @@ class ReferenceFile:
         if start < 0 or stop > T or stop <= start:
             raise InputError(self.path, f"sequences/{seq_id}",
                              f"window [{start}, {stop}) is outside the sequence's {T} frames")
-        full = start == 0 and stop == T
-        return {key: (ds[()] if (full or not timed) else ds[start:stop]) for key, ds, timed in dsets}
-
-    def read_sequence(self, seq_id: str) -> S.Sequence:
-        """The whole sequence ``seq_id`` as a :class:`~interprior.reference.schema.Sequence`."""
-        return self.read_window(seq_id, 0, None)
+        out = {}
+        for key, dsid, shape, dtype, timed in dsets:
+            if not timed or (start == 0 and stop == shape[0]):
+                arr = np.empty(shape, dtype=dtype)
+                if arr.size:
+                    dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
+            else:
+                arr = np.empty((stop - start,) + shape[1:], dtype=dtype)
+                fspace = dsid.get_space()
+                fspace.select_hyperslab((start,) + (0,) * (len(shape) - 1), arr.shape)
+                dsid.read(h5py.h5s.create_simple(arr.shape), fspace, arr)
+            out[key] = arr
+        return out
 
     def read_window(self, seq_id: str, start: int, length: int | None) -> S.Sequence:
         """Frames ``[start, start+length)`` of ``seq_id`` (all fields) without reading the other chunks."""
         meta, _, _, contact_attrs = self._datasets(seq_id)
         arrays = self.read_arrays(seq_id, start, length)
         return sequence_from_arrays(seq_id, meta, arrays, contact_attrs)
+
+    def read_sequence(self, seq_id: str) -> S.Sequence:
+        """The whole sequence ``seq_id`` as a :class:`~interprior.reference.schema.Sequence`."""
+        return self.read_window(seq_id, 0, None)
 
     def iter_sequences(self, ids: Iterable[str] | None = None):
         for sid in ids if ids is not None else self.sequence_ids:

@@ -1,0 +1,211 @@
+"""Reference-format speed on a synthetic 1,000-sequence corpus, one core.
+
+The corpus: procedural walk-and-lift clips (``interprior.procedural``; 52 bodies, varied length, heading, gait)
+replicated with small random offsets to ``--sequences`` sequences, plus ``contact/body`` (T, 52) int8 and
+``contact/object`` (T,) int8 — the fields a training run reads.  Per compression filter:
+
+* write MB/s and frames/s (raw array bytes / wall time of ``write_corpus``, including fsync + rename);
+* file bytes per frame and compression ratio;
+* load-into-memory GB/s (``InMemoryCorpus.from_file``), cold (file evicted from the page cache with
+  ``posix_fadvise(DONTNEED)``) and warm;
+* random 32-frame windows/s of all fields of a sequence from disk (``ReferenceFile.read_window``), cold and warm;
+* random 32-frame windows/s from the in-memory corpus (zero-copy ``window``) and batched (``gather`` of 256).
+
+Pinned to one CPU (``sched_setaffinity``), ``BLOSC_NTHREADS=1``.  Prints a rich table and writes
+``benchmarks/results/reference.json``.
+
+    python benchmarks/bench_reference.py [--sequences 1000] [--windows 3000] [--filters blosc-lz4,none,gzip,lzf]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("BLOSC_NTHREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from interprior.atomic import atomic_write_text  # noqa: E402
+from interprior.procedural import WalkLiftConfig, embodiment, walk_and_lift  # noqa: E402
+from interprior.reference import io  # noqa: E402
+from interprior.reference import schema as S  # noqa: E402
+from interprior.reference.dataset import InMemoryCorpus  # noqa: E402
+
+RESULTS = Path(__file__).resolve().parent / "results" / "reference.json"
+TARGETS = {"write_MBps": 300.0, "load_GBps": 1.0, "disk_windows_per_s": 1000.0, "memory_windows_per_s": 100_000.0}
+WINDOW = 32
+
+
+def synthetic_corpus(n: int, seed: int = 0, n_base: int = 40) -> S.Corpus:
+    """``n`` sequences built from ``n_base`` procedural clips, each copy shifted in xy and jittered."""
+    rng = np.random.default_rng(seed)
+    corpus = S.Corpus(embodiments={"smplx_humanoid": embodiment()}, attrs={"fps": 30.0})
+    bases = []
+    for i in range(n_base):
+        cfg = WalkLiftConfig(walk_time=float(rng.uniform(2.0, 8.0)), heading=float(rng.uniform(-3, 3)),
+                             step_hz=float(rng.uniform(0.8, 1.1)), seed=i)
+        seq, mesh, _ = walk_and_lift(cfg, f"base_{i}")
+        corpus.objects.setdefault(mesh.object_id, mesh)
+        bases.append(seq)
+    for k in range(n):
+        b = bases[k % n_base]
+        T = b.num_frames
+        shift = np.array([*rng.uniform(-5, 5, 2), 0.0], dtype=np.float32)
+        jitter = rng.normal(scale=1e-3, size=b.human.body_pos.shape).astype(np.float32)
+        human = S.HumanTrack(root_pos=b.human.root_pos + shift, root_quat=b.human.root_quat,
+                             body_pos=b.human.body_pos + shift + jitter, body_quat=b.human.body_quat,
+                             body_lin_vel=b.human.body_lin_vel, body_ang_vel=b.human.body_ang_vel)
+        obj = S.ObjectTrack(b.object.pos + shift, b.object.quat, b.object.lin_vel, b.object.ang_vel)
+        contact = S.ContactTrack(body=(rng.random((T, 52)) < 0.1).astype(np.int8),
+                                 object=(np.arange(T) > T // 2).astype(np.int8))
+        sid = f"seq_{k:05d}"
+        corpus.sequences[sid] = S.Sequence(sid, b.meta, human, obj, contact)
+    return corpus
+
+
+def raw_bytes(corpus: S.Corpus) -> int:
+    return sum(a.nbytes for s in corpus.sequences.values() for a in io.sequence_arrays(s).values())
+
+
+def evict(path: Path) -> bool:
+    """Drop the file's pages from the page cache (no root needed); False where unsupported."""
+    if not hasattr(os, "posix_fadvise"):
+        return False
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+        os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+    finally:
+        os.close(fd)
+    return True
+
+
+class Clock:
+    """Wall and CPU (process) time of a block; on a shared, overloaded machine CPU time is our own cost."""
+
+    def __enter__(self):
+        self.w, self.c = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall, self.cpu = time.perf_counter() - self.w, time.process_time() - self.c
+
+
+def disk_windows(path: Path, n: int, rng) -> tuple[float, float]:
+    with io.open_reference(path) as ref:
+        ids = ref.sequence_ids
+        lengths = np.array([ref.num_frames(i) for i in ids])
+        picks = rng.integers(0, len(ids), n)
+        starts = (rng.random(n) * (lengths[picks] - WINDOW + 1)).astype(int)
+        with Clock() as c:
+            for p, s in zip(picks.tolist(), starts.tolist()):
+                ref.read_window(ids[p], s, WINDOW)
+        return n / c.wall, n / c.cpu
+
+
+def memory_windows(mem: InMemoryCorpus, n: int, rng) -> tuple[float, float]:
+    picks = rng.integers(0, len(mem), n)
+    starts = (rng.random(n) * (mem.lengths[picks] - WINDOW + 1)).astype(int)
+    t = time.perf_counter()
+    for p, s in zip(picks.tolist(), starts.tolist()):
+        mem.window(p, s, WINDOW)
+    single = n / (time.perf_counter() - t)
+    t = time.perf_counter()
+    for k in range(0, n, 256):
+        mem.gather(picks[k:k + 256], starts[k:k + 256], WINDOW)
+    batched = n / (time.perf_counter() - t)
+    return single, batched
+
+
+def bench_filter(corpus: S.Corpus, filt: str, tmp: Path, n_windows: int, raw: int, frames: int) -> dict:
+    path = tmp / f"bench_{filt}.h5"
+    with Clock() as w:
+        io.write_corpus(path, corpus, compression=filt)
+    size = path.stat().st_size
+    rng = np.random.default_rng(1)
+    cold = evict(path)
+    with Clock() as lc:
+        mem = InMemoryCorpus.from_file(path)
+    with Clock() as lw:
+        mem = InMemoryCorpus.from_file(path)
+    evict(path)
+    disk_cold, _ = disk_windows(path, n_windows, rng)
+    disk_warm, disk_cpu = disk_windows(path, n_windows, rng)
+    single, batched = memory_windows(mem, max(n_windows * 30, 100_000), rng)
+    path.unlink()
+    return {"filter": filt, "sequences": len(corpus.sequences), "frames": frames, "raw_bytes": raw,
+            "file_bytes": size, "ratio": raw / size, "bytes_per_frame": size / frames,
+            "write_MBps": raw / w.wall / 1e6, "write_MBps_cpu": raw / w.cpu / 1e6, "write_frames_per_s": frames / w.wall,
+            "load_GBps_cold": mem.nbytes / lc.wall / 1e9 if cold else None, "load_GBps": mem.nbytes / lw.wall / 1e9,
+            "load_GBps_cpu": mem.nbytes / lw.cpu / 1e9,
+            "disk_windows_per_s_cold": disk_cold if cold else None, "disk_windows_per_s": disk_warm,
+            "disk_windows_per_s_cpu": disk_cpu, "memory_windows_per_s": single,
+            "memory_windows_per_s_batched": batched}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sequences", type=int, default=1000)
+    ap.add_argument("--windows", type=int, default=3000)
+    ap.add_argument("--filters", default="blosc-lz4,none,gzip,lzf")
+    ap.add_argument("--tmp", default=None, help="Folder for the temporary files (default: system temp).")
+    args = ap.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    corpus = synthetic_corpus(args.sequences)
+    raw = raw_bytes(corpus)
+    frames = sum(s.num_frames for s in corpus.sequences.values())
+    tmp = Path(tempfile.mkdtemp(prefix="bench_reference_", dir=args.tmp))
+    rows = []
+    try:
+        for filt in args.filters.split(","):
+            rows.append(bench_filter(corpus, filt, tmp, args.windows, raw, frames))
+            print(f"{filt}: done", flush=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(width=200)
+    tab = Table(title=f"reference format, {args.sequences} sequences, {frames:,} frames, {raw / 1e6:,.0f} MB raw, "
+                      "1 core (targets: write 300 MB/s, load 1 GB/s, disk 1k win/s, memory 100k win/s)")
+    cols = ("filter", "ratio", "B/frame", "write MB/s wall|cpu", "write fr/s", "load GB/s cold|warm|cpu",
+            "disk win/s cold|warm|cpu", "mem win/s", "mem win/s batch")
+    for c in cols:
+        tab.add_column(c, justify="right")
+
+    def f(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    for r in rows:
+        tab.add_row(r["filter"], f"{r['ratio']:.3f}", f"{r['bytes_per_frame']:,.0f}",
+                    f"{r['write_MBps']:,.0f} | {r['write_MBps_cpu']:,.0f}", f"{r['write_frames_per_s']:,.0f}",
+                    f"{f(r['load_GBps_cold'], '.2f')} | {r['load_GBps']:.2f} | {r['load_GBps_cpu']:.2f}",
+                    f"{f(r['disk_windows_per_s_cold'], ',.0f')} | {r['disk_windows_per_s']:,.0f} | "
+                    f"{r['disk_windows_per_s_cpu']:,.0f}",
+                    f"{r['memory_windows_per_s']:,.0f}", f"{r['memory_windows_per_s_batched']:,.0f}")
+    console.print(tab)
+    console.print("cpu = throughput over this process's CPU time (the machine may be shared); cold = file "
+                  "evicted from the page cache first")
+    import h5py
+    import hdf5plugin
+
+    meta = {"python": platform.python_version(), "machine": platform.machine(), "cpu": platform.processor(),
+            "h5py": h5py.__version__, "hdf5": h5py.version.hdf5_version, "hdf5plugin": hdf5plugin.version,
+            "chunk_frames": io.CHUNK_FRAMES, "window": WINDOW, "cores": 1, "targets": TARGETS,
+            "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+            "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    atomic_write_text(RESULTS, json.dumps({"meta": meta, "results": rows}, indent=1))
+    print(f"wrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,263 @@
+"""Reference format v1 io: round trip of every field, windows, version check, merge, in-place updates."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from interprior.errors import FormatVersionError, InputError
+from interprior.procedural import demo_corpus
+from interprior.reference import io
+from interprior.reference import schema as S
+
+
+def _full_corpus(n: int = 2) -> S.Corpus:
+    """Procedural clips with every optional field filled (dof_pos, betas, SMPL params, contacts, extras)."""
+    c = demo_corpus(n, seed=3)
+    rng = np.random.default_rng(0)
+    for k, seq in enumerate(c.sequences.values()):
+        T, B = seq.num_frames, seq.human.body_pos.shape[1]
+        seq.human.dof_pos = rng.normal(size=(T, 153)).astype(np.float32)
+        seq.human.betas = rng.normal(size=16).astype(np.float32)
+        seq.human.smpl_pose = rng.normal(size=(T, 52, 3)).astype(np.float32)
+        seq.human.smpl_trans = rng.normal(size=(T, 3)).astype(np.float32)
+        seq.contact = S.ContactTrack(
+            body=rng.integers(-1, 2, size=(T, B)).astype(np.int8), object=rng.integers(0, 2, T).astype(np.int8),
+            signed_distance=rng.normal(size=(T, B)).astype(np.float32),
+            nearest=rng.normal(size=(T, B, 3)).astype(np.float32), ground=rng.integers(-1, 2, (T, B)).astype(np.int8),
+            attrs={"threshold_m": 0.02, "method": "sdf"})
+        seq.meta.extra["take"] = k
+    emb = c.embodiments["smplx_humanoid"]
+    emb.joint_names = [f"j{i}" for i in range(51)]
+    emb.dof_names = [f"d{i}" for i in range(153)]
+    mesh = next(iter(c.objects.values()))
+    mesh.extra = {"surface_points": rng.normal(size=(100, 3)).astype(np.float32),
+                  "sdf/values": rng.normal(size=(4, 5, 6)).astype(np.float16)}
+    mesh.attrs = {"sdf/spacing": np.array([0.01, 0.01, 0.01]), "mass_kg": 2.5}
+    return c
+
+
+def _assert_same_sequence(a: S.Sequence, b: S.Sequence) -> None:
+    arrays_a, arrays_b = io.sequence_arrays(a), io.sequence_arrays(b)
+    assert set(arrays_a) == set(arrays_b)
+    for k, v in arrays_a.items():
+        np.testing.assert_array_equal(np.asarray(v, dtype=arrays_b[k].dtype), arrays_b[k], err_msg=k)
+        assert arrays_b[k].dtype == io.SEQUENCE_DTYPES[k], k
+    assert a.meta == b.meta
+    if a.contact is not None:
+        assert b.contact.attrs == a.contact.attrs
+
+
+def test_round_trip_every_field(tmp_path: Path):
+    c = _full_corpus()
+    path = io.write_corpus(tmp_path / "c.h5", c)
+    back = io.load_corpus(path)
+    assert list(back.sequences) == list(c.sequences)
+    for sid, seq in c.sequences.items():
+        _assert_same_sequence(seq, back.sequences[sid])
+    e0, e1 = c.embodiments["smplx_humanoid"], back.embodiments["smplx_humanoid"]
+    assert (e1.kind, e1.body_names, e1.joint_names, e1.dof_names) == (e0.kind, e0.body_names, e0.joint_names,
+                                                                     e0.dof_names)
+    np.testing.assert_array_equal(e1.parents, e0.parents)
+    np.testing.assert_allclose(e1.rest_offsets, e0.rest_offsets)
+    assert e1.attrs == {"skeleton": "mean_shape"}
+    m0 = next(iter(c.objects.values()))
+    m1 = back.objects[m0.object_id]
+    np.testing.assert_array_equal(m1.vertices, m0.vertices)
+    np.testing.assert_array_equal(m1.faces, m0.faces)
+    assert (m1.source, m1.centering, m1.mesh_sha256) == (m0.source, m0.centering, m0.mesh_sha256)
+    for k, v in m0.extra.items():
+        np.testing.assert_array_equal(m1.extra[k], v)
+        assert m1.extra[k].dtype == v.dtype
+    np.testing.assert_allclose(m1.attrs["sdf/spacing"], [0.01] * 3)
+    assert m1.attrs["mass_kg"] == 2.5
+    a = back.attrs
+    assert (a["format"], a["format_version"], a["up"], a["quat"], a["units"], a["fps"]) == (
+        "interprior-reference", 1, "z", "wxyz", "m", 30.0)
+    assert a["created_by"].startswith("interprior ") and "T" in a["created_at"]
+
+
+@pytest.mark.parametrize("compression", ["none", "gzip", "lzf", "blosc-lz4"])
+def test_windows_read_only_the_requested_frames(tmp_path: Path, compression: str):
+    c = _full_corpus(1)
+    seq = next(iter(c.sequences.values()))
+    path = io.write_corpus(tmp_path / "c.h5", c, compression=compression)
+    with io.open_reference(path) as ref:
+        ds = ref.h5[f"sequences/{seq.sequence_id}/human/body_pos"]
+        assert ds.chunks == (io.chunk_frames(seq.num_frames), 52, 3)  # chunked along time only
+        assert io.chunk_frames(250) == 63 and io.chunk_frames(64) == 64 and io.chunk_frames(65) == 33
+        assert ref.h5[f"sequences/{seq.sequence_id}/human/betas"].shape == (16,)
+        w = ref.read_window(seq.sequence_id, 70, 32)
+        assert w.num_frames == 32
+        np.testing.assert_array_equal(w.human.body_quat, seq.human.body_quat[70:102])
+        np.testing.assert_array_equal(w.contact.nearest, seq.contact.nearest[70:102])
+        np.testing.assert_array_equal(w.object.pos, seq.object.pos[70:102])
+        np.testing.assert_array_equal(w.human.betas, seq.human.betas)  # static field whole
+        last = ref.read_window(seq.sequence_id, seq.num_frames - 1, 1)
+        np.testing.assert_array_equal(last.human.root_pos, seq.human.root_pos[-1:])
+        for bad in ((-1, 4), (seq.num_frames - 3, 4), (0, 0)):
+            with pytest.raises(InputError, match="outside"):
+                ref.read_window(seq.sequence_id, *bad)
+        with pytest.raises(InputError, match="no such sequence"):
+            ref.read_sequence("nope")
+
+
+def test_newer_version_refused_with_clear_message(tmp_path: Path):
+    path = io.write_corpus(tmp_path / "c.h5", demo_corpus(1))
+    with h5py.File(path, "r+") as h5:
+        h5.attrs["format_version"] = 2
+    with pytest.raises(FormatVersionError, match="version 2.*reads up to version 1.*upgrade") as e:
+        io.open_reference(path)
+    assert e.value.path == str(path) and e.value.field == "format_version"
+    plain = tmp_path / "plain.h5"
+    with h5py.File(plain, "w") as h5:
+        h5["x"] = np.zeros(3)
+    with pytest.raises(InputError, match="not an interprior reference"):
+        io.open_reference(plain)
+
+
+def test_truncated_file_is_a_clear_input_error(tmp_path: Path):
+    path = io.write_corpus(tmp_path / "c.h5", demo_corpus(1))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 3])
+    with pytest.raises(InputError, match="truncated or corrupt"):
+        io.open_reference(path)
+
+
+def test_writer_rejects_bad_shapes_and_is_atomic(tmp_path: Path):
+    c = demo_corpus(1)
+    seq = next(iter(c.sequences.values()))
+    seq.object.lin_vel = seq.object.lin_vel[:-1]
+    target = tmp_path / "c.h5"
+    with pytest.raises(InputError, match="object/lin_vel.*num_frames") as e:
+        io.write_corpus(target, c)
+    assert e.value.path == str(target)
+    assert not target.exists() and list(tmp_path.iterdir()) == []  # no partial file, no temp file left
+    c2 = demo_corpus(1)
+    next(iter(c2.sequences.values())).human.body_pos = np.zeros((192, 51, 3), np.float32)
+    with pytest.raises(InputError, match="52 bodies"):
+        io.write_corpus(target, c2)
+    with pytest.raises(InputError, match="invalid name"):
+        with io.ReferenceWriter(target) as w:
+            seq.sequence_id = "a/b"
+            w.add_sequence(seq)
+
+
+def test_merge_shards(tmp_path: Path):
+    c = demo_corpus(3)
+    ids = list(c.sequences)
+    shards = []
+    for k, sid in enumerate(ids):
+        part = S.Corpus(embodiments=c.embodiments, objects=c.objects, sequences={sid: c.sequences[sid]})
+        shards.append(io.write_corpus(tmp_path / f"shard{k}.h5", part))
+    out = io.merge_references(shards, tmp_path / "merged.h5")
+    back = io.load_corpus(out)
+    assert sorted(back.sequences) == sorted(ids)
+    assert list(back.embodiments) == ["smplx_humanoid"] and set(back.objects) == set(c.objects)
+    for sid in ids:
+        _assert_same_sequence(c.sequences[sid], back.sequences[sid])
+    with pytest.raises(InputError, match="also in") as e:
+        io.merge_references([shards[0], shards[0]], tmp_path / "dup.h5")
+    assert str(shards[0]) in str(e.value)
+    assert not (tmp_path / "dup.h5").exists()
+    other = demo_corpus(1)
+    other.sequences = {"other": next(iter(other.sequences.values()))}
+    other.sequences["other"].sequence_id = "other"
+    other.embodiments["smplx_humanoid"].body_names = [f"b{i}" for i in range(52)]
+    bad = io.write_corpus(tmp_path / "bad.h5", other)
+    with pytest.raises(InputError, match="embodiments/smplx_humanoid.*differs"):
+        io.merge_references([shards[0], bad], tmp_path / "bad_merge.h5")
+
+
+def test_update_sequence_group_in_place(tmp_path: Path):
+    c = demo_corpus(2)
+    path = io.write_corpus(tmp_path / "c.h5", c)
+    sid = list(c.sequences)[1]
+    T = c.sequences[sid].num_frames
+    body = np.ones((T, 52), np.int8)
+    io.update_sequence_group(path, sid, "contact", {"body": body, "object": np.zeros(T)}, {"threshold_m": 0.03})
+    with io.open_reference(path) as ref:
+        s = ref.read_sequence(sid)
+        assert s.contact.object.dtype == np.int8 and s.contact.attrs == {"threshold_m": 0.03}
+        np.testing.assert_array_equal(s.contact.body, body)
+        assert ref.h5[f"sequences/{sid}/contact/body"].chunks[0] == io.chunk_frames(T)
+        assert ref.read_sequence(list(c.sequences)[0]).contact is None
+    # replace, keeping the datasets not given
+    io.update_sequence_group(path, sid, "contact", {"signed_distance": np.full((T, 52), 0.5)}, keep_existing=True)
+    with io.open_reference(path) as ref:
+        s = ref.read_sequence(sid)
+        np.testing.assert_array_equal(s.contact.body, body)
+        assert s.contact.signed_distance.dtype == np.float32 and float(s.contact.signed_distance[0, 0]) == 0.5
+    with pytest.raises(InputError, match="num_frames"):
+        io.update_sequence_group(path, sid, "contact", {"body": np.zeros((T - 1, 52))})
+    with pytest.raises(InputError, match="no such sequence"):
+        io.update_sequence_group(path, "missing", "contact", {"body": body})
+    io.update_sequence_group(path, sid, "contact", {"body": -body, "object": np.ones(T)}, copy_on_write=True)
+    with io.open_reference(path) as ref:
+        np.testing.assert_array_equal(ref.read_sequence(sid).contact.body, -body)
+        assert not [k for k in ref.h5[f"sequences/{sid}"] if k.startswith("__")]
+
+
+def test_interrupted_update_rolls_back(tmp_path: Path):
+    """Simulate a crash after step 2a (live group renamed away, new group not yet renamed in)."""
+    c = demo_corpus(1)
+    path = io.write_corpus(tmp_path / "c.h5", c)
+    sid = list(c.sequences)[0]
+    T = c.sequences[sid].num_frames
+    io.update_sequence_group(path, sid, "contact", {"body": np.ones((T, 52)), "object": np.ones(T)})
+    with h5py.File(path, "r+") as h5:
+        g = h5[f"sequences/{sid}"]
+        g.move("contact", "__old__contact")
+        g.create_group("__tmp__contact")["body"] = np.zeros((T, 52), np.int8)
+    with io.open_reference(path) as ref:  # readers skip hidden names
+        assert ref.read_sequence(sid).contact is None
+    from interprior.reference.validate import validate_file
+
+    assert validate_file(path).ok
+    io.update_sequence_group(path, sid, "extra", {"flag": np.zeros(T)})  # the next update repairs first
+    with io.open_reference(path) as ref:
+        s = ref.read_sequence(sid)
+        np.testing.assert_array_equal(s.contact.body, np.ones((T, 52)))  # rolled back to the last complete one
+        assert sorted(ref.h5[f"sequences/{sid}"]) == ["contact", "extra", "human", "object"]
+
+
+_PLAIN_H5PY = """
+import sys, h5py
+f = h5py.File(sys.argv[1], "r")
+sid = next(iter(f["sequences"]))
+x = f["sequences"][sid]["human/body_pos"][10:42]
+assert "hdf5plugin" not in sys.modules
+print(x.shape)
+"""
+
+
+def test_plain_h5py_reads_uncompressed_files_and_needs_hdf5plugin_for_blosc(tmp_path: Path):
+    c = demo_corpus(1)
+    plain = io.write_corpus(tmp_path / "plain.h5", c, compression="none")
+    blosc = io.write_corpus(tmp_path / "blosc.h5", c)
+    ok = subprocess.run([sys.executable, "-c", _PLAIN_H5PY, str(plain)], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert "(32, 52, 3)" in ok.stdout
+    fail = subprocess.run([sys.executable, "-c", _PLAIN_H5PY, str(blosc)], capture_output=True, text=True,
+                          env={"PATH": "", "HDF5_PLUGIN_PATH": str(tmp_path)})
+    assert fail.returncode != 0  # the Blosc filter is not available without hdf5plugin
+    with_plugin = subprocess.run([sys.executable, "-c", "import hdf5plugin\n" + _PLAIN_H5PY.replace(
+        'assert "hdf5plugin" not in sys.modules', ""), str(blosc)], capture_output=True, text=True)
+    assert with_plugin.returncode == 0, with_plugin.stderr
+
+
+def test_format_doc_example_runs_without_interprior(tmp_path: Path):
+    """The h5py example in docs/format.md runs as written on a demo file."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "format.md").read_text()
+    code = doc.split("```python\n", 1)[1].split("```", 1)[0]
+    assert "interprior" not in code.replace('"interprior-reference"', "")
+    assert len(code.strip().splitlines()) <= 12
+    path = io.write_corpus(tmp_path / "corpus.h5", demo_corpus(1))
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "procedural_walk_lift_000" in r.stdout and path.exists()
