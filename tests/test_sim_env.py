@@ -15,7 +15,7 @@ from interprior.sim.backend import MujocoCBackend, make_backend
 from interprior.sim.control import action_map_for, expmap_to_hinge_angles, pd_torque
 from interprior.sim.env import EnvConfig, HoiVecEnv
 from interprior.sim.perturbations import G1_TABLE_D, ImpulseConfig, sample_dynamics
-from interprior.sim.playback import kinematic_playback, sequence_from_states, simulated_states
+from interprior.sim.playback import kinematic_playback, record_rollout, simulated_states
 from interprior.sim.reset import MotionLibrary
 from interprior.sim.scene import BoxObject, build_embodiment_scene
 from tests.conftest import fixture_path
@@ -170,18 +170,11 @@ def test_kinematic_playback_of_real_reference_is_near_maximal(humanoid_scene, re
 
 
 def g1_reference(scene, frames: int = 40):
-    """A physically recorded G1 reference: the robot holds its pose next to the resting box."""
-    be = MujocoCBackend(scene, 1, nthread=1)
-    q = standing_qpos(scene, 1)
-    be.set_state([0], q, np.zeros((1, scene.model.nv)))
-    qs, vs = [], []
-    for _ in range(frames):
-        be.step(q[:, scene.actuator_qpos_adr])
-        qs.append(be.fields()["qpos"][0].copy())
-        vs.append(be.fields()["qvel"][0].copy())
-    qs, vs = np.array(qs), np.array(vs)
-    st = simulated_states(scene, qs, vs)
-    return sequence_from_states("g1_hold", st, 30.0, dof_pos=qs[:, scene.actuator_qpos_adr], embodiment="g1_39")
+    """A physically recorded G1 reference: the robot holds its stand pose next to the resting box."""
+    q = standing_qpos(scene, 1)[0]
+    seq = record_rollout(scene, q, q[scene.actuator_qpos_adr], frames, "g1_hold", "g1_39")
+    assert seq.num_frames == frames and np.isclose(seq.fps, 30.0)
+    return seq
 
 
 @pytest.mark.parametrize("task", ["random", "snapshot"])

@@ -223,3 +223,20 @@ def test_impulses_and_dynamics_samplers():
     d = P.sample_dynamics(10000, P.G1_TABLE_D, g)
     assert d["friction"].min() >= 1.0 and d["friction"].max() <= 3.0 and d["base_com_offset"].shape == (10000, 3)
     assert abs(d["kp_scale"].mean().item() - 1.0) < 0.01
+
+
+def test_fast_heading_path_equals_quaternion_reference():
+    from interprior.sim.observations import heading_frame, to_heading_frame
+
+    g = torch.Generator().manual_seed(5)
+    s = HoiState.zeros((16,), 52)
+    for f in ("body_pos", "body_lin_vel", "body_ang_vel", "obj_pos", "obj_lin_vel", "obj_ang_vel", "body_obj_vec"):
+        getattr(s, f).copy_(torch.randn(getattr(s, f).shape, generator=g))
+    s.body_quat.copy_(R.quat_normalize(torch.randn(16, 52, 4, generator=g)))
+    s.obj_quat.copy_(R.quat_normalize(torch.randn(16, 4, generator=g)))
+    obs = compute_observation(s)
+    ref = to_heading_frame(s, *heading_frame(s.body_pos[:, 0], s.body_quat[:, 0]))
+    for k in ("body_pos", "body_lin_vel", "body_ang_vel", "obj_pos", "obj_lin_vel", "obj_ang_vel", "body_obj_vec"):
+        torch.testing.assert_close(obs[k], ref[k], atol=1e-5, rtol=0)
+    torch.testing.assert_close(obs["body_rot"], R.tan_norm(ref["body_quat"]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(obs["obj_rot"], R.tan_norm(ref["obj_quat"]), atol=1e-5, rtol=0)

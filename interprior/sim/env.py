@@ -18,6 +18,7 @@ Reward modes: ``expert`` (Sec. 3.2), ``post_training`` (Sec. 3.4), ``getup`` (D.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -61,13 +62,45 @@ class EnvConfig:
     nthread: int = 0  # C backend threads (0 = all CPUs)
     seed: int = 0
     hand_fingertips: dict[str, tuple[str, ...]] | None = None  # hand -> (thumb tip, other tips...) body names
+    compile: bool = False  # torch.compile the observation/goal kernel (see _maybe_compile)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
+# read_state wraps MuJoCo's read-only output views with torch.from_numpy (zero-copy; never written to)
+warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+
 SMPLX_FINGERTIPS = {"L": ("L_Thumb3", "L_Index3", "L_Middle3", "L_Ring3", "L_Pinky3"),
                     "R": ("R_Thumb3", "R_Index3", "R_Middle3", "R_Ring3", "R_Pinky3")}
+
+
+def observation_and_goals(state: HoiState, goal_state: HoiState, mask_human, mask_interaction, mask_object,
+                          offsets: torch.Tensor, task: str):
+    """Pure kernel of one env step's policy input: x_t, masked goals (``task``) and fully revealed goals.
+
+    Returns ({"obs": (N, Dx), "goal": (N, G, F), "goal_full": (N, G, F)}, the masked goal dict).
+    """
+    x = flatten_observation(compute_observation(state))
+    base = G.GoalMasks(mask_human, mask_interaction, mask_object)
+    masks = G.task_masks(task, base, goal_state.contact[:, -1] > 0.5)
+    res = G.goal_residual(goal_state, state)
+    enc = G.encode_residual(res, masks, offsets)
+    full = G.encode_residual(res, G.task_masks("full", masks), offsets)
+    return {"obs": x, "goal": G.flatten_goals(enc), "goal_full": G.flatten_goals(full)}, enc
+
+
+def _maybe_compile(fn, enabled: bool):
+    """``torch.compile(fn)`` when asked and available, else ``fn``.  Measured on the 2-core CPU box: compiling
+    :func:`observation_and_goals` gives 47-51 vs 56-98 us/env (N = 1024, 52 bodies, noisy shared machine) after a
+    30 s compile, so it is off by default."""
+    if not enabled:
+        return fn
+    try:
+        return torch.compile(fn, dynamic=False)
+    except Exception as exc:  # pragma: no cover - depends on the toolchain
+        warnings.warn(f"torch.compile unavailable ({exc}); using eager kernels", stacklevel=2)
+        return fn
 
 
 class HoiVecEnv:
@@ -102,24 +135,32 @@ class HoiVecEnv:
         if cfg.dynamics is not None:
             self.backend.apply_dynamics(sample_dynamics(n, cfg.dynamics, self.gen))
         self._obs: dict[str, torch.Tensor] | None = None
+        # bodies read each step: the embodiment's, then the object; with the subtree-CoM body of each (cvel point)
+        read = list(scene.body_ids) + ([scene.object_body_id] if scene.object_body_id >= 0 else [])
+        self._read_ids = torch.as_tensor(read, dtype=torch.long)
+        self._read_root = torch.as_tensor(m.body_rootid[read], dtype=torch.long)
+        self._sdf = scene.sdf.to("cpu") if scene.sdf is not None else None
+        self._kernel = _maybe_compile(observation_and_goals, cfg.compile)
 
     # ------------------------------------------------------------------------------------------- state
     def read_state(self) -> HoiState:
         """The simulated world-frame state of every env as a float32 :class:`HoiState` (N,)."""
         sc, f = self.scene, self.backend.fields()
-        lin, ang = self.backend.body_velocities(f)
-        t = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
-        ids, ob, n, b = sc.body_ids, sc.object_body_id, self.num_envs, sc.num_bodies
-        st = HoiState.zeros((n,), b)
-        st.body_pos, st.body_quat = t(f["xpos"][:, ids]), t(f["xquat"][:, ids])
-        st.body_lin_vel, st.body_ang_vel = t(lin[:, ids]), t(ang[:, ids])
-        if ob >= 0:
-            st.obj_pos, st.obj_quat = t(f["xpos"][:, ob]), t(f["xquat"][:, ob])
-            st.obj_lin_vel, st.obj_ang_vel = t(lin[:, ob]), t(ang[:, ob])
+        ids = self._read_ids
+        tt = lambda a: torch.from_numpy(np.asarray(a)) if isinstance(a, np.ndarray) else a  # noqa: E731
+        xpos, xquat = tt(f["xpos"])[:, ids].float(), tt(f["xquat"])[:, ids].float()
+        cvel, com = tt(f["cvel"])[:, ids].float(), tt(f["subtree_com"])[:, self._read_root].float()
+        ang = cvel[..., :3]
+        lin = cvel[..., 3:] + torch.linalg.cross(ang, xpos - com, dim=-1)  # velocity of each body origin
+        nb = sc.num_bodies
+        st = HoiState.zeros((self.num_envs,), nb)
+        st.body_pos, st.body_quat, st.body_lin_vel, st.body_ang_vel = xpos[:, :nb], xquat[:, :nb], lin[:, :nb], ang[:, :nb]
+        if sc.object_body_id >= 0:
+            st.obj_pos, st.obj_quat, st.obj_lin_vel, st.obj_ang_vel = xpos[:, nb], xquat[:, nb], lin[:, nb], ang[:, nb]
             if sc.contact_adr is not None:
-                st.contact = (t(f["sensordata"][:, sc.contact_adr]) > 0).float()
+                st.contact = (tt(f["sensordata"])[:, sc.contact_adr] > 0).float()
             if sc.sdf is not None:
-                st = interaction_from_sdf(st, sc.sdf)
+                st = interaction_from_sdf(st, self._sdf)
         return st
 
     def reference(self, offset: torch.Tensor | int = 0) -> tuple[HoiState, torch.Tensor]:
@@ -145,15 +186,12 @@ class HoiVecEnv:
         self.backend.set_state(ids.numpy(), qpos, qvel)
 
     def _observe(self, state: HoiState) -> dict[str, torch.Tensor]:
-        x = flatten_observation(compute_observation(state))
         offsets = G.goal_offsets(self.L, self.cfg.short_offsets)
-        goal_state, _ = self.reference(offsets)
-        contact_bodies = goal_state.contact[:, -1] > 0.5
-        masks = G.task_masks(self.cfg.task, self.masks, contact_bodies)
-        enc = G.encode_goals(goal_state, state, masks, offsets)
-        full = G.encode_goals(goal_state, state, G.task_masks("full", masks), offsets)
-        self._goal_enc = enc
-        return {"obs": x, "goal": G.flatten_goals(enc), "goal_full": G.flatten_goals(full)}
+        goal_state, goal_labels = self.reference(offsets)
+        obs, self._goal_enc = self._kernel(state, goal_state, self.masks.human, self.masks.interaction,
+                                           self.masks.object, offsets, self.cfg.task)
+        self._goal_labels = goal_labels
+        return obs
 
     def reset(self, seed: int | None = None):
         if seed is not None:
@@ -174,7 +212,7 @@ class HoiVecEnv:
             return torch.ones(self.num_envs)
         vec = state.body_obj_vec[:, self.tip_idx]  # (N, H, 5, 3)
         # a hand is "about to interact" if any of its bodies is labelled in contact within the short horizon
-        _, labels = self.reference(torch.as_tensor(self.cfg.short_offsets)[None].expand(self.num_envs, -1))
+        labels = self._goal_labels[:, : len(self.cfg.short_offsets)]  # set by _observe for this step
         hand_lab = torch.stack([labels[:, :, idx].amax(dim=(-1, -2)) for idx in self.hand_of_tips], dim=-1)
         return RW.hand_reward(vec[:, :, 0], vec[:, :, 1:], hand_lab > 0)
 

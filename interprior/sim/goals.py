@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields
 import torch
 
 from interprior.geometry import rotations as R
-from interprior.sim.observations import heading_frame
+from interprior.sim.observations import heading_cos_sin, heading_rotate
 from interprior.sim.state import HoiState
 
 SHORT_OFFSETS: tuple[int, ...] = (1, 2, 4, 16)
@@ -158,41 +158,25 @@ def goal_residual(goal: HoiState, current: HoiState) -> dict[str, torch.Tensor]:
     Returns:
       human (N, G, B, 12) = [dpos m, drot rad (log map of q_goal q_cur^-1), dlin_vel m/s, dang_vel rad/s];
       object (N, G, 12) in the same layout; interaction (N, G, B, 5) = [dvec m, ddist m, dcontact].
+    All 3-vectors are rotated into the heading frame by one planar rotation (:func:`heading_rotate`).
     """
-    _, inv_yaw = heading_frame(current.body_pos[..., 0, :], current.body_quat[..., 0, :])
-    iy_b = inv_yaw[:, None, None, :]  # (N, 1, 1, 4) over goals and bodies
-    iy_o = inv_yaw[:, None, :]
+    c, s = heading_cos_sin(current.body_quat[:, 0])
     cb = lambda x: x[:, None]  # noqa: E731  current broadcast over goals
     drot_b = R.quat_to_axis_angle(R.quat_standardize(R.quat_mul(goal.body_quat, R.quat_conjugate(cb(current.body_quat)))))
     drot_o = R.quat_to_axis_angle(R.quat_standardize(R.quat_mul(goal.obj_quat, R.quat_conjugate(cb(current.obj_quat)))))
-    human = torch.cat([
-        R.quat_rotate(iy_b, goal.body_pos - cb(current.body_pos)),
-        R.quat_rotate(iy_b, drot_b),
-        R.quat_rotate(iy_b, goal.body_lin_vel - cb(current.body_lin_vel)),
-        R.quat_rotate(iy_b, goal.body_ang_vel - cb(current.body_ang_vel)),
-    ], dim=-1)
-    obj = torch.cat([
-        R.quat_rotate(iy_o, goal.obj_pos - cb(current.obj_pos)),
-        R.quat_rotate(iy_o, drot_o),
-        R.quat_rotate(iy_o, goal.obj_lin_vel - cb(current.obj_lin_vel)),
-        R.quat_rotate(iy_o, goal.obj_ang_vel - cb(current.obj_ang_vel)),
-    ], dim=-1)
-    inter = torch.cat([
-        R.quat_rotate(iy_b, goal.body_obj_vec - cb(current.body_obj_vec)),
-        (goal.body_obj_dist - cb(current.body_obj_dist)).unsqueeze(-1),
-        (goal.contact - cb(current.contact)).unsqueeze(-1),
-    ], dim=-1)
-    return {"human": human, "object": obj, "interaction": inter}
+    vb = torch.stack([goal.body_pos - cb(current.body_pos), drot_b, goal.body_lin_vel - cb(current.body_lin_vel),
+                      goal.body_ang_vel - cb(current.body_ang_vel), goal.body_obj_vec - cb(current.body_obj_vec)], -2)
+    vb = heading_rotate(vb, c[:, None, None, None], s[:, None, None, None])  # (N, G, B, 5, 3)
+    vo = torch.stack([goal.obj_pos - cb(current.obj_pos), drot_o, goal.obj_lin_vel - cb(current.obj_lin_vel),
+                      goal.obj_ang_vel - cb(current.obj_ang_vel)], -2)
+    vo = heading_rotate(vo, c[:, None, None], s[:, None, None])  # (N, G, 4, 3)
+    inter = torch.cat([vb[..., 4, :], (goal.body_obj_dist - cb(current.body_obj_dist)).unsqueeze(-1),
+                       (goal.contact - cb(current.contact)).unsqueeze(-1)], dim=-1)
+    return {"human": vb[..., :4, :].flatten(-2), "object": vo.flatten(-2), "interaction": inter}
 
 
-def encode_goals(goal: HoiState, current: HoiState, masks: GoalMasks, offsets: torch.Tensor) -> dict[str, torch.Tensor]:
-    """The goal set G_t = {(m * Delta(y_{t+k}, x_t), m)}: the policy's goal input as a dict.
-
-    Keys and shapes: goal_human (N, G, B, 12), goal_object (N, G, 12), goal_interaction (N, G, B, 5), masked
-    (zero where hidden); mask_human (N, G, B), mask_object (N, G), mask_interaction (N, G, B) as float {0, 1};
-    goal_offset (N, G) float, the offset in frames (the long horizon L varies).
-    """
-    d = goal_residual(goal, current)
+def encode_residual(d: dict[str, torch.Tensor], masks: GoalMasks, offsets: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Mask a :func:`goal_residual` (computed once, masked several ways); keys as :func:`encode_goals`."""
     mh, mi, mo = (m.to(d["human"].dtype) for m in (masks.human, masks.interaction, masks.object))
     return {
         "goal_human": d["human"] * mh[..., None],
@@ -203,6 +187,16 @@ def encode_goals(goal: HoiState, current: HoiState, masks: GoalMasks, offsets: t
         "mask_interaction": mi,
         "goal_offset": offsets.to(d["human"].dtype),
     }
+
+
+def encode_goals(goal: HoiState, current: HoiState, masks: GoalMasks, offsets: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The goal set G_t = {(m * Delta(y_{t+k}, x_t), m)}: the policy's goal input as a dict.
+
+    Keys and shapes: goal_human (N, G, B, 12), goal_object (N, G, 12), goal_interaction (N, G, B, 5), masked
+    (zero where hidden); mask_human (N, G, B), mask_object (N, G), mask_interaction (N, G, B) as float {0, 1};
+    goal_offset (N, G) float, the offset in frames (the long horizon L varies).
+    """
+    return encode_residual(goal_residual(goal, current), masks, offsets)
 
 
 def masked_goal_distance(goal_obs: dict[str, torch.Tensor], goal_index: int = -1) -> torch.Tensor:

@@ -44,12 +44,30 @@ def heading_frame(root_pos: torch.Tensor, root_quat: torch.Tensor) -> tuple[torc
     return origin, R.heading_inverse_quat(root_quat)
 
 
+def heading_cos_sin(root_quat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """cos and sin (...,) of the root's heading (yaw about +z, :func:`rotations.heading_angle`)."""
+    yaw = R.heading_angle(root_quat)
+    return torch.cos(yaw), torch.sin(yaw)
+
+
+def heading_rotate(v: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+    """Express world vectors ``v (..., 3)`` in the heading frame: rotate by -yaw about +z.
+
+    ``cos``/``sin`` must broadcast against ``v[..., 0]``.  Equal to
+    ``quat_rotate(heading_inverse_quat(root_quat), v)`` (tested), but a planar rotation costs 4 multiplies per
+    vector instead of a quaternion sandwich, which matters at (N, G, B) = (1024, 5, 52).
+    """
+    x, y = v[..., 0], v[..., 1]
+    return torch.stack([cos * x + sin * y, cos * y - sin * x, v[..., 2]], dim=-1)
+
+
 def to_heading_frame(state: HoiState, origin: torch.Tensor, inv_yaw: torch.Tensor) -> dict[str, torch.Tensor]:
     """Express a world-frame state in a heading frame given by ``origin (..., 3)`` and ``inv_yaw (..., 4)``.
 
     Returns positions (m) relative to ``origin`` and rotated by ``inv_yaw``, quaternions ``inv_yaw * q``, and
     velocities / interaction vectors rotated by ``inv_yaw``.  Keys: body_pos, body_quat, body_lin_vel,
     body_ang_vel (..., B, ·); obj_pos, obj_quat, obj_lin_vel, obj_ang_vel (..., ·); body_obj_vec (..., B, 3).
+    (Reference implementation with quaternions; :func:`compute_observation` uses the planar fast path.)
     """
     ib = inv_yaw.unsqueeze(-2)  # broadcast over bodies
     ob = origin.unsqueeze(-2)
@@ -73,19 +91,31 @@ def compute_observation(state: HoiState) -> dict[str, torch.Tensor]:
       state: world-frame :class:`HoiState`; body 0 is the root (pelvis).
     Returns:
       dict with the keys and per-env shapes of :data:`OBS_LAYOUT` (float tensors, leading dims kept).
+    The rotation features are the tangent-normal 6D of ``heading^-1 * q``, i.e. the world x and z axes of each
+    frame expressed in the heading frame.
     """
-    origin, inv_yaw = heading_frame(state.body_pos[..., 0, :], state.body_quat[..., 0, :])
-    h = to_heading_frame(state, origin, inv_yaw)
+    root = state.body_pos[..., 0, :]
+    c, s = heading_cos_sin(state.body_quat[..., 0, :])
+    origin = torch.cat([root[..., :2], torch.zeros_like(root[..., 2:])], dim=-1)
+    nb = state.body_pos.shape[-2]
+    # one planar rotation for every body vector: [pos, lin_vel, ang_vel, obj_vec, x-axis, z-axis] (..., B, 6, 3)
+    axes_b = R.tan_norm(state.body_quat).unflatten(-1, (2, 3))
+    vb = torch.cat([torch.stack([state.body_pos - origin.unsqueeze(-2), state.body_lin_vel, state.body_ang_vel,
+                                 state.body_obj_vec], dim=-2), axes_b], dim=-2)
+    vb = heading_rotate(vb, c[..., None, None], s[..., None, None])
+    axes_o = R.tan_norm(state.obj_quat).unflatten(-1, (2, 3))
+    vo = torch.cat([torch.stack([state.obj_pos - origin, state.obj_lin_vel, state.obj_ang_vel], dim=-2), axes_o], -2)
+    vo = heading_rotate(vo, c[..., None], s[..., None])
     return {
-        "body_pos": h["body_pos"],
-        "body_rot": R.tan_norm(h["body_quat"]),
-        "body_lin_vel": h["body_lin_vel"],
-        "body_ang_vel": h["body_ang_vel"],
-        "obj_pos": h["obj_pos"],
-        "obj_rot": R.tan_norm(h["obj_quat"]),
-        "obj_lin_vel": h["obj_lin_vel"],
-        "obj_ang_vel": h["obj_ang_vel"],
-        "body_obj_vec": h["body_obj_vec"],
+        "body_pos": vb[..., 0, :],
+        "body_rot": vb[..., 4:6, :].reshape(*vb.shape[:-3], nb, 6),
+        "body_lin_vel": vb[..., 1, :],
+        "body_ang_vel": vb[..., 2, :],
+        "obj_pos": vo[..., 0, :],
+        "obj_rot": vo[..., 3:5, :].reshape(*vo.shape[:-2], 6),
+        "obj_lin_vel": vo[..., 1, :],
+        "obj_ang_vel": vo[..., 2, :],
+        "body_obj_vec": vb[..., 3, :],
         "body_obj_dist": state.body_obj_dist.unsqueeze(-1),
         "contact": state.contact.unsqueeze(-1),
     }

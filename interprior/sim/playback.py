@@ -100,3 +100,20 @@ def sequence_from_states(sequence_id: str, state: HoiState, fps: float, dof_pos:
     contact = S.ContactTrack(body=labels, object=labels.max(axis=1))
     meta = S.SequenceMeta(dataset="simulated", embodiment=embodiment, fps=fps)
     return S.Sequence(sequence_id, meta, human, obj, contact)
+
+
+def record_rollout(scene, qpos0: np.ndarray, ctrl: np.ndarray, frames: int, sequence_id: str = "rollout",
+                   embodiment: str = ""):
+    """Simulate one env from ``qpos0 (nq,)`` holding PD targets ``ctrl (nu,)`` for ``frames`` control steps and
+    return the physically recorded motion as a reference Sequence (joint coordinates in ``dof_pos``, "hinge")."""
+    be = MujocoCBackend(scene, 1, nthread=1)
+    be.set_state([0], qpos0[None], np.zeros((1, scene.model.nv)))
+    qs, vs = [], []
+    for _ in range(frames):
+        be.step(ctrl[None])
+        qs.append(be.fields()["qpos"][0].copy())
+        vs.append(be.fields()["qvel"][0].copy())
+    qs, vs = np.array(qs), np.array(vs)
+    st = simulated_states(scene, qs, vs, nthread=1)
+    fps = 1.0 / scene.config.control_dt
+    return sequence_from_states(sequence_id, st, fps, dof_pos=qs[:, scene.actuator_qpos_adr], embodiment=embodiment)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import torch
 
 from interprior.geometry import rotations as R
-from interprior.sim.state import HoiState
+from interprior.sim.state import HoiState, vec_norm
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ def tracking_errors(sim: HoiState, ref: HoiState) -> dict[str, torch.Tensor]:
     geodesic angle, rad^2), body_lin_vel (m^2/s^2), body_ang_vel (rad^2/s^2), obj_pos (m^2), obj_rot (rad^2),
     interaction (mean squared body->object vector difference, m^2) and key_body_pos (mean distance, m).
     """
-    dp = (sim.body_pos - ref.body_pos).norm(dim=-1)
+    dp = vec_norm(sim.body_pos - ref.body_pos)
     return {
         "body_pos": (dp**2).mean(-1),
         "key_body_pos": dp.mean(-1),
@@ -113,10 +113,10 @@ def hand_reward(thumb_vec: torch.Tensor, finger_vec: torch.Tensor, active: torch
     is 0 when every finger is opposite the thumb (a wrap) and 1 when all are on the thumb's side;
     ``r_h = exp(-w_h e_h)`` where active, 1 elsewhere.
     """
-    u_t = -thumb_vec / thumb_vec.norm(dim=-1, keepdim=True).clamp_min(1e-6)
-    u_j = -finger_vec / finger_vec.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+    u_t = -thumb_vec / vec_norm(thumb_vec).unsqueeze(-1).clamp_min(1e-6)
+    u_j = -finger_vec / vec_norm(finger_vec).unsqueeze(-1).clamp_min(1e-6)
     e_h = 1.0 - ((1.0 - (u_t[..., None, :] * u_j).sum(-1)) / 2.0).mean(-1)
-    w_h = w_max * torch.exp(-thumb_vec.norm(dim=-1) / sigma) * active.to(e_h.dtype)
+    w_h = w_max * torch.exp(-vec_norm(thumb_vec) / sigma) * active.to(e_h.dtype)
     return torch.exp(-w_h * e_h).prod(-1)
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
-from interprior.sim.state import HoiState
+from interprior.sim.state import HoiState, vec_norm
 
 
 @dataclass(frozen=True)
@@ -38,11 +38,11 @@ def compute_terminations(sim: HoiState, ref: HoiState, ref_contact_labels: torch
        the updated missing_counter (N,) int).
     """
     kb = key_body_mask.to(sim.body_pos.dtype)
-    body_err = ((sim.body_pos - ref.body_pos).norm(dim=-1) * kb).sum(-1) / kb.sum().clamp_min(1.0)
-    obj_err = (sim.obj_pos - ref.obj_pos).norm(dim=-1)
+    body_err = (vec_norm(sim.body_pos - ref.body_pos) * kb).sum(-1) / kb.sum().clamp_min(1.0)
+    obj_err = vec_norm(sim.obj_pos - ref.obj_pos)
     ref_in_contact = (ref_contact_labels > 0).any(-1)
-    d_sim = sim.body_obj_vec.norm(dim=-1).mean(-1)
-    d_ref = ref.body_obj_vec.norm(dim=-1).mean(-1).clamp_min(1e-3)
+    d_sim = vec_norm(sim.body_obj_vec).mean(-1)
+    d_ref = vec_norm(ref.body_obj_vec).mean(-1).clamp_min(1e-3)
     want = (ref_contact_labels > 0) & hand_mask
     missing = (want & (sim.contact < 0.5)).any(-1)
     counter = torch.where(missing, missing_counter + 1, torch.zeros_like(missing_counter))

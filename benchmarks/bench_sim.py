@@ -1,0 +1,151 @@
+"""Simulator benchmark: env steps/s per core (physics + observation + goals + reward) vs raw ``mj_step`` of the
+same compiled model, for the SMPL-X humanoid + box and the 39-body G1 + box, N = 1, 64, 1024 envs.
+
+One env-step = one 1/30 s control step = 2 physics steps of 1/60 s.  "Per core" = env-steps per CPU-second
+(``process_time``) with one simulator thread and ``torch.set_num_threads(1)``.  References: the procedural
+walk-and-lift clip (humanoid, kinematic reference) and a recorded G1 stand-and-hold clip; actions = the reference's
+next-frame joint targets.  Raw physics steps the same model from the same states with the same targets, resetting
+at the same rate, with no observation/reward work.
+
+Targets (issue 8): env >= 80 % of raw physics throughput; observation + reward <= 5 us per env-step at N = 1024.
+
+Usage: ``python benchmarks/bench_sim.py [--quick] [--compile]``; prints a rich table and writes
+``benchmarks/results/sim.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from interprior.procedural import walk_and_lift
+from interprior.sim.backend import MujocoCBackend
+from interprior.sim.control import action_map_for
+from interprior.sim.env import EnvConfig, HoiVecEnv
+from interprior.sim.playback import record_rollout
+from interprior.sim.reset import MotionLibrary
+from interprior.sim.scene import BoxObject, build_embodiment_scene
+
+RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
+
+
+def humanoid_case():
+    seq, mesh, _ = walk_and_lift()
+    half = tuple(float(x) for x in (mesh.vertices.max(0) - mesh.vertices.min(0)) / 2)
+    scene = build_embodiment_scene("smplx_humanoid", BoxObject(half))
+    return scene, MotionLibrary.from_sequences([seq], scene, "body_quat")
+
+
+def g1_case():
+    from interprior.embodiments import g1_constants as C
+
+    scene = build_embodiment_scene("g1_39", BoxObject((0.2, 0.2, 0.2)))
+    q = scene.model.qpos0.copy()
+    q[scene.root_qpos_adr + 2] = C.STAND_ROOT_HEIGHT
+    q[scene.actuator_qpos_adr] = [C.STAND_JOINT_POS.get(j, 0.0) for j in C.JOINT_NAMES]
+    q[scene.object_qpos_adr:scene.object_qpos_adr + 3] = [0.45, 0.0, 0.2]
+    seq = record_rollout(scene, q, q[scene.actuator_qpos_adr], 120, "g1_hold", "g1_39")
+    return scene, MotionLibrary.from_sequences([seq], scene, "hinge")
+
+
+def timed(fn, steps: int) -> tuple[float, float]:
+    w0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        fn()
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
+def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict:
+    env = HoiVecEnv(scene, lib, EnvConfig(num_envs=n, nthread=1, seed=0), action_map_for(scene, "joint"))
+    env.reset()
+    act = scene.actuator_qpos_adr
+
+    def env_step():
+        idx = lib.global_index(env.seq, env.t + 1).numpy()
+        env.step(torch.as_tensor(lib.qpos[idx][:, act], dtype=torch.float32))
+
+    env_step()  # warm-up
+    env_wall, env_cpu = timed(env_step, steps)
+    # observation + goals + reward alone, on the current state (no physics)
+    state = env.read_state()
+    f = env.backend.fields()
+    tq = torch.as_tensor(f["qfrc_actuator"][:, env._act_dof], dtype=torch.float32)
+    qv = torch.as_tensor(f["qvel"][:, env._act_dof], dtype=torch.float32)
+
+    def kernels():
+        s = env.read_state()
+        env._observe(s)
+        env._rewards(s, tq, qv)
+
+    kern_wall, kern_cpu = timed(kernels, steps)
+    del state
+    # raw physics: the same model, states and targets
+    raw = MujocoCBackend(scene, n, nthread=1)
+    starts = lib.global_index(*lib.sample_starts(n, torch.Generator().manual_seed(0))).numpy()
+    raw.set_state(np.arange(n), lib.qpos[starts], lib.qvel[starts])
+    t = {"k": 0}
+
+    def raw_step():
+        t["k"] += 1
+        idx = np.minimum(starts + t["k"], lib.num_frames - 1)
+        raw.step(lib.qpos[idx][:, act])
+        if t["k"] % 90 == 0:
+            raw.set_state(np.arange(n), lib.qpos[starts], lib.qvel[starts])
+
+    raw_step()
+    raw_wall, raw_cpu = timed(raw_step, steps)
+    es = n * steps
+    return {
+        "case": name, "num_envs": n, "steps": steps,
+        "raw_env_steps_per_s_per_core": es / raw_cpu, "env_env_steps_per_s_per_core": es / env_cpu,
+        "env_fraction_of_raw": raw_cpu / env_cpu,
+        "raw_us_per_env_step": 1e6 * raw_cpu / es, "env_us_per_env_step": 1e6 * env_cpu / es,
+        "obs_reward_us_per_env_step": 1e6 * kern_cpu / es, "env_wall_s": env_wall, "raw_wall_s": raw_wall,
+        "obs_dim": int(env.get_observations()["obs"].shape[-1]),
+        "goal_shape": list(env.get_observations()["goal"].shape[1:]),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer steps (smoke run)")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    from rich.console import Console
+    from rich.progress import track
+    from rich.table import Table
+
+    plan = {1: 300, 64: 20, 1024: 4} if not args.quick else {1: 30, 64: 3, 1024: 1}
+    rows = []
+    cases = [("humanoid+box", humanoid_case), ("g1_39+box", g1_case)]
+    jobs = [(c, n) for c in cases for n in plan]
+    built = {}
+    for (name, make), n in track(jobs, description="bench_sim"):
+        if name not in built:
+            built[name] = make()
+        rows.append(bench_case(name, *built[name], n, plan[n]))
+    table = Table(title="interprior sim: env-steps/s per core (1 sim thread, torch 1 thread)")
+    for col in ("case", "N", "raw mj_step", "env (phys+obs+rew)", "env/raw", "obs+goal+rew µs/env-step",
+                "raw µs/env-step"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(r["case"], str(r["num_envs"]), f"{r['raw_env_steps_per_s_per_core']:,.0f}",
+                      f"{r['env_env_steps_per_s_per_core']:,.0f}", f"{100 * r['env_fraction_of_raw']:.0f} %",
+                      f"{r['obs_reward_us_per_env_step']:.1f}", f"{r['raw_us_per_env_step']:.1f}")
+    Console().print(table)
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    out = {"benchmark": "sim", "machine": platform.processor() or platform.machine(), "python": platform.python_version(),
+           "torch": torch.__version__, "quick": args.quick, "rows": rows, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    from interprior.atomic import atomic_write_text
+
+    atomic_write_text(RESULTS, json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
