@@ -160,8 +160,11 @@ def test_synthetic_file_loads_in_smplx_and_fk_matches(synth_dir, model_type, gen
     ref_j, ref_v = _smplx_joints(model, pose, betas, trans, model_type)
     joints, quats = bm.forward(pose, trans, betas)
     assert np.abs(joints - ref_j[:, :nj]).max() < 1e-5  # smplx adds the mean hand; so does BodyModel
-    verts, vj = bm.vertices(pose, trans, betas)
-    assert np.abs(verts - ref_v).max() < 1e-5 and np.abs(vj - ref_j[:, :nj]).max() < 1e-5
+    for backend in ("cpu", "torch"):
+        verts, vj = bm.vertices(pose, trans, betas, backend=backend, chunk=4)
+        assert np.abs(verts - ref_v).max() < 1e-5 and np.abs(vj - ref_j[:, :nj]).max() < 1e-5, backend
+    nocorr, _ = bm.vertices(pose, trans, betas, pose_correctives=False)
+    assert 1e-4 < np.abs(nocorr - ref_v).max() < 0.05  # correctives are small but present
     # betas really move the skeleton (so the comparison is not trivially at beta = 0)
     assert np.abs(bm.rest_joints(betas) - bm.rest_joints(None)).max() > 0.01
 

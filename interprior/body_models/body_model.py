@@ -68,7 +68,7 @@ class BodyModel:
         self.num_joints = len(self.joint_names)
         self.num_betas = num_betas if arrays is None else arrays.shapedirs.shape[-1]
         self._smplx = None
-        self._torch_cache: dict = {}
+        self._skin = None
 
     # ------------------------------------------------------------------------------------------------ loading
     @classmethod
@@ -193,45 +193,34 @@ class BodyModel:
         pose = self._with_mean(pose)
         return forward_kinematics(pose, self.rest_joints(betas), self.parents, trans, dtype=dtype)
 
-    def vertices(self, pose, trans=None, betas=None, *, pose_correctives: bool = True, chunk: int = 512,
-                 device: str = "cpu") -> tuple[np.ndarray, np.ndarray]:
-        """Full-vertex path (LBS, ``smplx.lbs.lbs``): vertices (T, V, 3) and joints (T, J, 3), metres, float32.
+    def vertices(self, pose, trans=None, betas=None, *, pose_correctives: bool = True, chunk: int = 256,
+                 device: str = "cpu", backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
+        """Full-vertex path (LBS equal to smplx's): vertices (T, V, 3) and joints (T, J, 3), metres, float32.
 
-        ``pose_correctives=False`` skips the pose blend shapes (a few mm; much faster). Needs model files.
+        ``pose`` (T, J, 3) rad, ``trans`` (T, 3) m, ``betas`` (B,): as :meth:`forward`. ``pose_correctives=False``
+        skips the pose blend shapes (a few mm; faster). ``backend`` "cpu" (numpy + sparse skinning), "torch"
+        (dense, any ``device``) or "auto" (cpu on CPU, torch otherwise). Needs model files.
         """
-        import torch
-        from smplx.lbs import batch_rigid_transform, batch_rodrigues
+        from interprior.body_models.lbs import SkinningCache, lbs_cpu, lbs_torch
 
         if self.arrays is None:
             raise InputError(None, "body_models", "vertices need the licensed model files (skeleton_kind is "
                                                   "'mean_shape'); pass --body-models DIR")
         pose = self._with_mean(pose)
-        T = pose.shape[0]
-        tb = self._tensors(device)
-        b = torch.as_tensor(self._betas(betas), dtype=torch.float32, device=device)
-        v_shaped = tb["v_template"] + torch.einsum("vck,k->vc", tb["shapedirs"], b)
-        J = tb["J_regressor"] @ v_shaped
-        tr = np.zeros((T, 3)) if trans is None else np.asarray(trans, dtype=np.float64)
-        verts = np.empty((T, v_shaped.shape[0], 3), dtype=np.float32)
-        joints = np.empty((T, self.num_joints, 3), dtype=np.float32)
-        parents = torch.as_tensor(self.parents, device=device)
-        eye = torch.eye(3, device=device)
-        with torch.no_grad():
-            for s in range(0, T, chunk):
-                p = torch.as_tensor(pose[s:s + chunk], dtype=torch.float32, device=device)
-                n = p.shape[0]
-                rot = batch_rodrigues(p.reshape(-1, 3)).reshape(n, -1, 3, 3)
-                vp = v_shaped.expand(n, -1, -1)
-                if pose_correctives:
-                    feat = (rot[:, 1:] - eye).reshape(n, -1)
-                    vp = vp + (feat @ tb["posedirs"]).reshape(n, -1, 3)
-                jt, A = batch_rigid_transform(rot, J.expand(n, -1, -1), parents, dtype=torch.float32)
-                Tm = (tb["weights"] @ A.reshape(n, self.num_joints, 16)).reshape(n, -1, 4, 4)
-                v = torch.einsum("nvij,nvj->nvi", Tm[..., :3, :3], vp) + Tm[..., :3, 3]
-                off = torch.as_tensor(tr[s:s + chunk], dtype=torch.float32, device=device)[:, None]
-                verts[s:s + n] = (v + off).cpu().numpy()
-                joints[s:s + n] = (jt + off).cpu().numpy()
-        return verts, joints
+        a = self.arrays
+        b = self._betas(betas)
+        v_shaped = a.v_template + a.shapedirs @ b
+        rest = a.J_regressor @ v_shaped
+        if self._skin is None:
+            self._skin = SkinningCache(a.posedirs, a.weights)
+        if backend == "auto":
+            backend = "cpu" if device == "cpu" else "torch"
+        kw = dict(pose_correctives=pose_correctives, chunk=chunk)
+        if backend == "cpu":
+            return lbs_cpu(self._skin, pose, trans, v_shaped, rest, self.parents, **kw)
+        if backend == "torch":
+            return lbs_torch(self._skin, pose, trans, v_shaped, rest, self.parents, device=device, **kw)
+        raise ValueError(f"backend must be 'auto', 'cpu' or 'torch', got {backend!r}")
 
     @property
     def faces(self) -> np.ndarray:
@@ -239,19 +228,6 @@ class BodyModel:
         if self.arrays is None:
             raise InputError(None, "body_models", "faces need the licensed model files")
         return self.arrays.faces
-
-    def _tensors(self, device: str) -> dict:
-        if device not in self._torch_cache:
-            import torch
-
-            a = self.arrays
-            f = dict(dtype=torch.float32, device=device)
-            self._torch_cache[device] = {
-                "v_template": torch.as_tensor(a.v_template, **f), "shapedirs": torch.as_tensor(a.shapedirs, **f),
-                "posedirs": torch.as_tensor(a.posedirs, **f), "J_regressor": torch.as_tensor(a.J_regressor, **f),
-                "weights": torch.as_tensor(a.weights, **f),
-            }
-        return self._torch_cache[device]
 
     # ------------------------------------------------------------------------------------------------ smplx
     def smplx_module(self, cache_dir: str | os.PathLike | None = None):

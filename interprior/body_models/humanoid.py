@@ -36,6 +36,8 @@ from interprior.geometry.rotations import (
 )
 
 _U_INV = quat_conjugate(sk.UPRIGHT_QUAT_WXYZ)
+# right-multiplication by U^-1 is linear in q: q * U^-1 == q @ _RIGHT_U_INV (one small GEMM instead of quat_mul)
+_RIGHT_U_INV = quat_mul(np.eye(4), np.broadcast_to(_U_INV, (4, 4)))
 
 
 def smpl_to_humanoid_bodies(pose, trans, betas=None, *, model_type: str = "smplx", body_model=None,
@@ -71,7 +73,7 @@ def smpl_to_humanoid_bodies(pose, trans, betas=None, *, model_type: str = "smplx
         joints, grot = forward_kinematics(pose, sk.mean_shape_rest_joints(model_type), sk.PARENTS[model_type],
                                           trans, dtype=dtype)
     idx = sk.TO_INTERMIMIC[model_type]
-    body_quat = quat_mul(grot[:, idx], np.broadcast_to(_U_INV.astype(grot.dtype), grot[:, idx].shape))
+    body_quat = grot[:, idx] @ _RIGHT_U_INV.astype(grot.dtype)
     return joints[:, idx], body_quat
 
 

@@ -1,0 +1,130 @@
+"""Body-model speed: joints-only FK frames/s (52 joints), humanoid-body mapping, and vertex LBS frames/s (SMPL-X).
+
+* joints-only: ``BodyModel.forward`` = rest joints from betas once + batched rigid FK
+  (``interprior.body_models.kinematics``; backends numba f64/f32 and the numpy fallback). Target >= 1M frames/s.
+* vertices: ``BodyModel.vertices`` (smplx LBS, float32) on a synthetic SMPL-X file in the official layout
+  (10,475 vertices, 55 joints), with and without pose correctives. Target >= 5k frames/s on one core.
+
+One thread (``OMP_NUM_THREADS=1``, ``torch.set_num_threads(1)``), best of ``--repeats``. Prints a rich table and
+writes ``benchmarks/results/body_models.json``.
+
+    python benchmarks/bench_body_models.py [--frames 200000] [--vframes 2000] [--repeats 3] [--device cpu|cuda]
+        [--body-models DIR]   (real licensed files instead of the synthetic SMPL-X)
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from interprior.atomic import atomic_write_text  # noqa: E402
+from interprior.body_models import BodyModel, smpl_to_humanoid_bodies, write_synthetic_model  # noqa: E402
+from interprior.body_models import skeleton as sk  # noqa: E402
+from interprior.body_models.kinematics import forward_kinematics  # noqa: E402
+
+RESULTS = Path(__file__).resolve().parent / "results" / "body_models.json"
+
+
+def _best(fn, repeats: int) -> float:
+    fn()  # warm-up (numba compile, caches)
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def bench_joints(frames: int, repeats: int) -> list[dict]:
+    rng = np.random.default_rng(0)
+    pose = rng.normal(0, 0.5, (frames, 52, 3))
+    trans = rng.normal(size=(frames, 3))
+    rest = sk.MEAN_SHAPE_REST_JOINTS["smplh"]
+    p32, t32 = pose.astype(np.float32), trans.astype(np.float32)
+    rows = []
+    for label, fn in (
+        ("FK 52 joints, numba float64", lambda: forward_kinematics(pose, rest, sk.SMPLH_PARENTS, trans,
+                                                                   backend="numba")),
+        ("FK 52 joints, numba float32", lambda: forward_kinematics(p32, rest, sk.SMPLH_PARENTS, t32,
+                                                                   dtype=np.float32, backend="numba")),
+        ("FK 52 joints, numpy float64 (fallback)",
+         lambda: forward_kinematics(pose[: frames // 4], rest, sk.SMPLH_PARENTS, trans[: frames // 4],
+                                    backend="numpy")),
+        ("smpl_to_humanoid_bodies (52 bodies, f64)",
+         lambda: smpl_to_humanoid_bodies(pose, trans, rest_joints=rest, model_type="smplh")),
+    ):
+        n = frames // 4 if "numpy" in label else frames
+        dt = _best(fn, repeats)
+        rows.append({"name": label, "frames": n, "seconds": dt, "frames_per_s": n / dt, "target": 1e6})
+    return rows
+
+
+def bench_vertices(bm: BodyModel, frames: int, repeats: int, device: str) -> list[dict]:
+    rng = np.random.default_rng(1)
+    pose = rng.normal(0, 0.4, (frames, bm.num_joints, 3))
+    trans = rng.normal(size=(frames, 3))
+    betas = rng.normal(size=bm.num_betas)
+    rows = []
+    for corr in (True, False):
+        for chunk in (64, 256):
+            dt = _best(lambda: bm.vertices(pose, trans, betas, pose_correctives=corr, chunk=chunk, device=device),
+                       repeats)
+            rows.append({"name": f"vertices {bm.model_type} V={bm.arrays.v_template.shape[0]}, "
+                                 f"correctives={'on' if corr else 'off'}, chunk {chunk}, {device}",
+                         "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "target": 5e3})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=200_000)
+    ap.add_argument("--vframes", type=int, default=2_000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--body-models", default=None)
+    ap.add_argument("--out", default=str(RESULTS))
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    rows = bench_joints(args.frames, args.repeats)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = args.body_models
+        if root is None:
+            write_synthetic_model(tmp, "smplx", "neutral", "npz", num_shape_dirs=20)
+            root = tmp
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            bm = BodyModel.load("smplx", "neutral", root, num_betas=10)
+        rows += bench_vertices(bm, args.vframes, args.repeats, args.device)
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="body models (1 thread)")
+    for c in ("benchmark", "frames", "s", "frames/s", "target", "ok"):
+        table.add_column(c)
+    for r in rows:
+        table.add_row(r["name"], str(r["frames"]), f"{r['seconds']:.3f}", f"{r['frames_per_s']:,.0f}",
+                      f"{r['target']:,.0f}", "yes" if r["frames_per_s"] >= r["target"] else "no")
+    Console().print(table)
+    out = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
+                       "cpu_count": os.cpu_count(), "torch": torch.__version__,
+                       "device": args.device if args.device == "cpu" else torch.cuda.get_device_name()},
+           "synthetic_model": args.body_models is None, "results": rows}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
