@@ -26,7 +26,7 @@ def print_info(path: str | Path, console=None) -> dict:
     t = Table(title=f"{path}  (format v{f.get('format_version')}, {f.get('fps')} fps, {f.get('compression', '?')}, "
                     f"created by {f.get('created_by', '?')})")
     for col in ("dataset", "seqs", "frames", "hours", "subjects", "objects", "embodiments", "contact"):
-        t.add_column(col, justify="left" if col in ("dataset", "embodiments") else "right")
+        t.add_column(col, justify="left" if col in ("dataset", "embodiments") else "right", overflow="fold")
 
     def row(name, r, style=None):
         t.add_row(name, f"{r['sequences']:,}", f"{r['frames']:,}", f"{r['hours']:.3f}", str(r["subjects"]),
@@ -61,7 +61,8 @@ def print_validation(report, console=None, quiet: bool = False, max_tables: int 
             break
         shown += 1
         t = Table(title=f"{s.sequence_id}  ({s.num_frames} frames)", title_justify="left", show_edge=False)
-        t.add_column("check"), t.add_column("status"), t.add_column("details")
+        t.add_column("check", no_wrap=True), t.add_column("status", no_wrap=True)
+        t.add_column("details", overflow="fold")
         for c in CHECKS:
             status = s.checks.get(c, "skipped")
             msgs = "; ".join(f"{i.field}: {i.message}" for i in s.issues if i.check == c)
