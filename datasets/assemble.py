@@ -17,9 +17,10 @@ from interprior.geometry import rotations as R
 from interprior.reference.schema import (
     ContactTrack,
     Embodiment,
+    HumanTrack,
     Sequence,
     SequenceMeta,
-    human_from_poses,
+    _continuous,
     object_from_poses,
 )
 
@@ -78,8 +79,11 @@ def rigid_transform(
     G: np.ndarray, d: np.ndarray, pos: np.ndarray, quat: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Apply ``x' = G x + d`` to world positions (..., 3) m and orientations (..., 4) wxyz."""
-    qg = R.matrix_to_quat(np.asarray(G, dtype=np.float64))
-    pos = np.asarray(pos, dtype=np.float64) @ np.asarray(G, dtype=np.float64).T + d
+    G = np.asarray(G, dtype=np.float64)
+    if np.array_equal(G, np.eye(3)):  # a pure translation (the floor shift): rotations unchanged
+        return np.asarray(pos) + np.asarray(d, dtype=np.float64), np.asarray(quat)
+    qg = R.matrix_to_quat(G)
+    pos = np.asarray(pos, dtype=np.float64) @ G.T + d
     quat = R.quat_mul(np.broadcast_to(qg, np.shape(quat)), np.asarray(quat, dtype=np.float64))
     return pos, quat
 
@@ -112,8 +116,13 @@ def make_sequence(
         raise ValueError(f"expected (T, {NUM_BODIES}, 3/4) body arrays, got {body_pos.shape} {body_quat.shape}")
     fps = float(meta.fps)
     meta.embodiment = EMBODIMENT
-    human = human_from_poses(
-        body_pos, body_quat, fps,
+    # Same definition as schema.human_from_poses (unit, sign-continuous quaternions; backward differences, frame 0
+    # copies frame 1), computed in float32 — the stored precision — which makes conversion ~2.5x faster.
+    pos32 = np.ascontiguousarray(body_pos, dtype=np.float32)
+    quat32 = _continuous(R.quat_normalize(np.asarray(body_quat, dtype=np.float32)))
+    human = HumanTrack(
+        root_pos=pos32[:, 0].copy(), root_quat=quat32[:, 0].copy(), body_pos=pos32, body_quat=quat32,
+        body_lin_vel=R.linear_velocity(pos32, fps), body_ang_vel=R.angular_velocity(quat32, fps),
         dof_pos=hinge_angles(body_quat).astype(np.float32) if STORE_DOF_POS else None,
         betas=None if betas is None else np.asarray(betas, dtype=np.float32),
         smpl_pose=None if smpl_pose is None else np.asarray(smpl_pose, dtype=np.float32),

@@ -1,0 +1,120 @@
+"""Converter throughput: frames/s on one core per converter, joints-only and with body vertices.
+
+Inputs: synthetic source trees written by ``interprior.datasets.fixtures`` (exact source layouts) plus the real
+fixtures when ``../shared/fixtures`` exists (BEHAVE Date01_Sub01_backpack_back, the InterMimic .pt files).
+"joints" = no body-model files (mean-shape skeleton, FK only); "vertices" = synthetic official-layout model
+files (``interprior.body_models.write_synthetic_models``) so the subject skeleton and LBS vertices (for the
+floor) are computed. Discovery and file reading are timed too (they are part of a conversion); the corpus write
+is timed separately as one job. Target (issue 4): >= 100k frames/s/core joints-only.
+
+Prints a rich table and writes ``benchmarks/results/datasets.json``.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core: BLAS and torch single-threaded
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = (REPO / ".." / "shared" / "fixtures").resolve()
+TARGET = 100_000.0
+
+
+def _time_convert(name: str, src: Path, options, repeats: int) -> tuple[float, int]:
+    from interprior.datasets.common import get_converter
+
+    conv = get_converter(name)
+    best = float("inf")
+    frames = 0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        items = conv.discover(src, options)
+        frames = sum(s.num_frames for it in items for s in conv.convert(it, options).sequences)
+        best = min(best, time.perf_counter() - t0)
+    return best, frames
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=3000, help="frames per synthetic sequence")
+    ap.add_argument("--sequences", type=int, default=4)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "datasets.json"))
+    args = ap.parse_args()
+    import torch
+
+    torch.set_num_threads(1)
+    from interprior.datasets.cli import convert_dataset
+    from interprior.datasets.common import ConvertOptions
+    from interprior.datasets.fixtures.behave import write_behave
+    from interprior.datasets.fixtures.hodome import write_hodome_ground, write_hodome_legacy
+    from interprior.datasets.fixtures.interact import write_interact
+    from interprior.datasets.fixtures.omomo import write_omomo
+    from rich.console import Console
+    from rich.table import Table
+
+    from interprior.atomic import atomic_write_text
+    from interprior.body_models import write_synthetic_models
+
+    F, N = args.frames, args.sequences
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        models = tmp / "models"
+        write_synthetic_models(models, model_types=("smplh", "smplx"))
+        write_omomo(tmp / "omomo", num_train=N, num_test=0, num_frames=F, with_mop=False)
+        for k in range(N):
+            write_behave(tmp / "behave", name=f"Date01_Sub0{k + 1}_boxsmall_hand", num_frames=F, gap=None)
+        write_interact(tmp / "interact", "behave", num_sequences=N, num_frames=F)
+        write_hodome_ground(tmp / "hodome", num_frames=2 * F)  # 60 fps source
+        write_hodome_legacy(tmp / "hodome_legacy", num_frames=min(2 * F, 1200))  # per-frame JSON (slow by design)
+        cases = [("omomo", tmp / "omomo"), ("behave", tmp / "behave"), ("interact", tmp / "interact" / "behave"),
+                 ("hodome", tmp / "hodome"), ("hodome", tmp / "hodome_legacy")]  # fmt: skip
+        if (SHARED / "behave").is_dir():
+            cases.append(("behave", SHARED / "behave"))
+        if (SHARED / "intermimic").is_dir():
+            cases.append(("intermimic", SHARED / "intermimic"))
+        for name, src in cases:
+            label = f"{name} ({'real' if str(src).startswith(str(SHARED)) else src.name})"
+            for mode in ("joints", "vertices"):
+                if name == "intermimic" and mode == "vertices":
+                    continue  # the .pt files carry body positions; no body model is involved
+                opts = ConvertOptions(body_models_dir=str(models) if mode == "vertices" else None)
+                sec, frames = _time_convert(name, src, opts, args.repeats)
+                rows.append({"converter": label, "mode": mode, "frames": frames, "seconds": round(sec, 4),
+                             "frames_per_s_per_core": round(frames / sec, 1)})
+        # one whole job (convert + shard write + merge) on the largest synthetic set, joints-only
+        t0 = time.perf_counter()
+        rep = convert_dataset("interact", tmp / "interact" / "behave", tmp / "job.h5", jobs=1, progress=False)
+        job_s = time.perf_counter() - t0
+        rows.append({"converter": "interact job (convert+write+merge)", "mode": "joints", "frames": rep.frames,
+                     "seconds": round(job_s, 4), "frames_per_s_per_core": round(rep.frames / job_s, 1)})
+
+    table = Table(title=f"converter throughput, 1 core ({platform.processor() or platform.machine()})")
+    for col in ("converter", "mode", "frames", "seconds", "frames/s/core", "target"):
+        table.add_column(col, justify="right" if col not in ("converter", "mode") else "left")
+    for r in rows:
+        ok = "" if r["mode"] != "joints" else ("met" if r["frames_per_s_per_core"] >= TARGET else "below")
+        table.add_row(r["converter"], r["mode"], str(r["frames"]), f"{r['seconds']:.3f}",
+                      f"{r['frames_per_s_per_core']:,.0f}", ok)
+    Console().print(table)
+    result = {"benchmark": "datasets", "target_joints_frames_per_s_per_core": TARGET, "frames_per_sequence": F,
+              "sequences": N, "python": platform.python_version(), "machine": platform.machine(), "rows": rows}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, json.dumps(result, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
