@@ -1,0 +1,119 @@
+"""From a reference corpus to the pieces of a training run: sequences, scene, motion library, action map.
+
+One scene holds one rigid object (``interprior.sim.scene``), so a run trains on the sequences that share the object
+of the first selected sequence; the others are reported and skipped (a multi-object run needs one env group per
+object, not built yet).  The object becomes an exact box (:class:`interprior.sim.scene.BoxObject`) when its mesh
+is an axis-aligned box centred at the object origin, otherwise a :class:`interprior.sim.mesh_object.MeshObject`.
+
+Joint coordinates: the SMPL-X humanoid derives its 153 hinge angles from the reference body rotations
+(``dof_format="body_quat"``); the G1 reads ``human.dof_pos`` (29 hinge angles, rad, ``"hinge"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from interprior.errors import InputError
+
+
+@dataclass
+class RunReferences:
+    sequences: list  # interprior.reference.schema.Sequence
+    mesh: object  # interprior.reference.schema.ObjectMesh | None
+    embodiment: str  # the registered embodiment the scene is built from
+    dof_format: str
+    skipped: list[str]
+
+
+def _box_half_extents(mesh) -> np.ndarray | None:
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    if len(v) != 8:
+        return None
+    lo, hi = v.min(0), v.max(0)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    if np.abs(lo + hi).max() > 1e-4 or np.abs(np.sort(v, axis=0) - np.sort(corners, axis=0)).max() > 1e-5:
+        return None
+    return (hi - lo) / 2
+
+
+def scene_object(mesh):
+    """The simulated stand-in for a reference :class:`ObjectMesh` (see module doc)."""
+    from interprior.sim.mesh_object import MeshObject
+    from interprior.sim.scene import BoxObject
+
+    h = _box_half_extents(mesh)
+    if h is not None:
+        return BoxObject(tuple(float(x) for x in h), name=mesh.object_id)
+    return MeshObject.from_reference(mesh)
+
+
+def resolve_embodiment(name: str, num_bodies: int) -> str:
+    """``g1`` means the 39-body G1 of the paper when the references have 39 bodies (else the 30-body one)."""
+    if name == "g1" and num_bodies == 39:
+        return "g1_39"
+    return name
+
+
+def load_run_references(corpus: str, embodiment: str, sequence_ids: list[str] | None = None) -> RunReferences:
+    """Read the run's sequences and object mesh from reference file ``corpus``."""
+    from interprior.reference.io import open_reference
+
+    if embodiment not in ("smplx_humanoid", "g1", "g1_39"):
+        raise InputError(corpus, "embodiment", f"expected smplx_humanoid | g1, got {embodiment!r}")
+    with open_reference(corpus) as ref:
+        ids = list(sequence_ids) if sequence_ids else list(ref.sequence_ids)
+        missing = [s for s in ids if s not in ref]
+        if missing:
+            raise InputError(corpus, "sequences", f"not in the file: {missing[:5]}")
+        if not ids:
+            raise InputError(corpus, "sequences", "the file holds no sequence")
+        first = ref.meta(ids[0])
+        keep = [s for s in ids if ref.meta(s).object_id == first.object_id]
+        skipped = [s for s in ids if s not in keep]
+        seqs = [ref.read_sequence(s) for s in keep]
+        mesh = ref.object(first.object_id) if first.object_id else None
+    nb = seqs[0].human.body_pos.shape[1]
+    emb = resolve_embodiment(embodiment, nb)
+    for s in seqs:
+        if s.meta.embodiment and resolve_embodiment(s.meta.embodiment, nb) != emb and not (
+                s.meta.embodiment.startswith("g1") and emb.startswith("g1")):
+            raise InputError(corpus, f"sequences/{s.sequence_id}/embodiment",
+                             f"sequence is for {s.meta.embodiment!r}, the run trains {embodiment!r}")
+    if mesh is None:
+        raise InputError(corpus, f"sequences/{keep[0]}/object_id", "the expert needs an object mesh in the file")
+    if emb.startswith("g1"):
+        if any(s.human.dof_pos is None for s in seqs):
+            raise InputError(corpus, "human/dof_pos", "G1 references need joint angles (retarget them first)")
+        fmt = "hinge"
+    else:
+        fmt = "body_quat"
+    return RunReferences(seqs, mesh, emb, fmt, skipped)
+
+
+def build_run_scene(refs: RunReferences):
+    """Scene + motion library of a run."""
+    from interprior.sim.reset import MotionLibrary
+    from interprior.sim.scene import build_embodiment_scene
+
+    scene = build_embodiment_scene(refs.embodiment, scene_object(refs.mesh))
+    lib = MotionLibrary.from_sequences(refs.sequences, scene, refs.dof_format)
+    return scene, lib
+
+
+def make_action_map(scene, embodiment: str, action_scale: float = 1.0):
+    """Policy actions -> PD targets.  Humanoid: one exp-map per joint, ``action_scale`` rad per unit (targets about
+    the rest pose).  G1: ``stand + action_scale * 0.25 * effort / kp * a`` rad per joint (mjlab/BeyondMimic)."""
+    from interprior.sim.control import action_map_for
+
+    if not embodiment.startswith("g1"):
+        return action_map_for(scene, "expmap", scale=action_scale)
+    from interprior.embodiments import g1_constants as C
+
+    m = scene.model
+    kp = m.actuator_gainprm[:, 0]
+    effort = m.jnt_actfrcrange[m.actuator_trnid[:, 0], 1]
+    names = [m.joint(int(j)).name for j in m.actuator_trnid[:, 0]]
+    stand = np.array([C.STAND_JOINT_POS.get(n, 0.0) for n in names])
+    return action_map_for(scene, "joint", scale=action_scale * 0.25 * effort / np.maximum(kp, 1e-6), offset=stand)
