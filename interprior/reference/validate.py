@@ -258,7 +258,7 @@ def validate_sequence_group(g: h5py.Group, sid: str, file_fps: float, bodies: di
 
 def _read_arrays(g, rep: SequenceReport, T: int, B: int | None) -> dict[str, np.ndarray]:
     """Read and shape-check every known dataset; arrays failing their checks are left out of the result."""
-    from interprior.reference.io import SEQUENCE_DTYPES, STATIC_FIELDS
+    from interprior.reference.io import LAST_DIM, PER_BODY, SEQUENCE_DTYPES, STATIC_FIELDS
 
     out = {}
     for name in _REQUIRED:
@@ -280,15 +280,13 @@ def _read_arrays(g, rep: SequenceReport, T: int, B: int | None) -> dict[str, np.
         if name in STATIC_FIELDS:
             out[name] = arr
             continue
-        last = 4 if name.endswith("quat") else 3 if name.endswith(("pos", "vel", "nearest", "trans")) else None
-        per_body = name.startswith("human/body_") or name in ("contact/body", "contact/signed_distance",
-                                                              "contact/nearest", "contact/ground")
+        last, per_body = LAST_DIM.get(name), name in PER_BODY
         problem = None
         if arr.ndim == 0 or arr.shape[0] != T:
             problem = f"first axis must be num_frames={T}, got shape {arr.shape}"
         elif per_body and B is not None and (arr.ndim < 2 or arr.shape[1] != B):
             problem = f"second axis must be the embodiment's {B} bodies, got shape {arr.shape}"
-        elif last is not None and name != "human/smpl_pose" and arr.shape[-1] != last:
+        elif last is not None and arr.shape[-1] != last:
             problem = f"last axis must be {last}, got shape {arr.shape}"
         if problem:
             rep.add("error", "shape", name, problem)
