@@ -18,7 +18,7 @@ def _f(x) -> str:
 
 
 def urdf_text(asset: ObjectAsset, root: Path, density: float = 200.0, friction: float = 0.9) -> str:
-    mass, com, I = asset.mass.at_density(density)
+    mass, com, inertia = asset.mass.at_density(density)
     robot = ET.Element("robot", name=asset.object_id)
     mj = ET.SubElement(robot, "mujoco")
     ET.SubElement(mj, "compiler", strippath="false", discardvisual="true", meshdir=".", balanceinertia="false")
@@ -27,8 +27,8 @@ def urdf_text(asset: ObjectAsset, root: Path, density: float = 200.0, friction: 
     inertial = ET.SubElement(link, "inertial")
     ET.SubElement(inertial, "origin", xyz=_f(com), rpy="0 0 0")
     ET.SubElement(inertial, "mass", value=f"{mass:.9g}")
-    ET.SubElement(inertial, "inertia", ixx=f"{I[0, 0]:.9g}", ixy=f"{I[0, 1]:.9g}", ixz=f"{I[0, 2]:.9g}",
-                  iyy=f"{I[1, 1]:.9g}", iyz=f"{I[1, 2]:.9g}", izz=f"{I[2, 2]:.9g}")
+    ET.SubElement(inertial, "inertia", ixx=f"{inertia[0, 0]:.9g}", ixy=f"{inertia[0, 1]:.9g}", ixz=f"{inertia[0, 2]:.9g}",
+                  iyy=f"{inertia[1, 1]:.9g}", iyz=f"{inertia[1, 2]:.9g}", izz=f"{inertia[2, 2]:.9g}")
     vis = ET.SubElement(link, "visual")
     ET.SubElement(vis, "origin", xyz="0 0 0", rpy="0 0 0")
     ET.SubElement(ET.SubElement(vis, "geometry"), "mesh", filename=str(asset.visual_mesh_path.relative_to(root)),

@@ -42,8 +42,8 @@ def write_usd(asset: ObjectAsset, path: str | Path, density: float = 200.0, fric
     root = UsdGeom.Xform.Define(stage, f"/{name}")
     stage.SetDefaultPrim(root.GetPrim())
     UsdPhysics.RigidBodyAPI.Apply(root.GetPrim())
-    mass, com, I = asset.mass.at_density(density)
-    evals, evecs = np.linalg.eigh(I)
+    mass, com, inertia = asset.mass.at_density(density)
+    evals, evecs = np.linalg.eigh(inertia)
     if np.linalg.det(evecs) < 0:
         evecs[:, 0] *= -1
     q = matrix_to_quat(evecs)  # wxyz
