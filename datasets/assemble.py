@@ -27,9 +27,8 @@ from interprior.reference.schema import (
 from .common import EMBODIMENT
 
 NUM_BODIES = len(INTERMIMIC_BODY_NAMES)  # 52
-#: Store the 153 hinge angles as ``human/dof_pos``. Off while ``reference.io`` shape-checks every field ending in
-#: "pos" as a 3-vector (it refuses (T, 153)); :func:`hinge_angles` gives them on demand meanwhile.
-STORE_DOF_POS = False
+#: Store the 153 hinge angles (rad, :data:`DOF_NAMES` order) as ``human/dof_pos``.
+STORE_DOF_POS = True
 HINGE_AXES = ("x", "y", "z")
 #: The 153 hinge names ``<Body>_x/_y/_z`` of bodies 1..51 (omomo.xml), in ``dof_pos`` column order.
 DOF_NAMES: tuple[str, ...] = tuple(f"{b}_{a}" for b in INTERMIMIC_BODY_NAMES[1:] for a in HINGE_AXES)

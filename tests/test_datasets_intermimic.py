@@ -42,6 +42,10 @@ def test_round_trip_to_1e6(parts):
     for sl in (im.ROOT_ROT, im.OBJ_ROT, im.BODY_ROT):  # xyzw -> wxyz -> xyzw
         a, b = back[:, sl].reshape(len(raw), -1, 4), raw[:, sl].reshape(len(raw), -1, 4)
         assert _rot_err(a, b) < 1e-6
+    # the stored 153 hinge angles reproduce the file's exp-map dof (file-internal consistency is 2.1e-6 rad)
+    q_file = R.axis_angle_to_quat(raw[:, im.DOF_POS].reshape(len(raw), 51, 3))
+    assert seq.human.dof_pos.shape == (len(raw), 153)
+    assert np.max(R.quat_angle_between(hinge_to_local_quats(seq.human.dof_pos), q_file)) < 5e-6
     assert np.array_equal(back[:, im.CONTACT_HUMAN], raw[:, im.CONTACT_HUMAN])
     assert np.array_equal(back[:, im.CONTACT_OBJ], raw[:, im.CONTACT_OBJ])
     # the hand-checked row-0 values of formats.md §8.2, now wxyz
