@@ -36,13 +36,32 @@ def test_mesh_backend_hand_computed_box(gap):
     sd, near = body_object_distances(surface, bp, bq, op, oq, MeshBackend(obj.vertices, obj.faces))
     # cube: bottom face parallel to the top face at distance gap (negative: penetrating)
     assert sd[0, 0] == pytest.approx(gap, abs=1e-6)
-    # ball: nearest sample is the Fibonacci point closest to -x; its distance is 0.45 up to lattice error
-    assert 0.45 - 1e-6 <= sd[0, 1] <= 0.45 + 0.05 * (1 - np.cos(0.5))
+    # ball (a swept sphere): centre 0.5 m from the face, radius 0.05 -> exactly 0.45
+    assert sd[0, 1] == pytest.approx(0.45, abs=1e-6)
     # nearest vector of the cube: straight down in the object frame (= world here, the yaw keeps z)
     np.testing.assert_allclose(near[0, 0], [0.0, 0.0, -gap], atol=1e-6)
-    # ball's nearest vector points from the ball towards the object (-x of the object frame), in world
-    back = R.quat_rotate_inverse(oq[0], near[0, 1])
-    assert back[0] < -0.4 and abs(back[2]) < 0.05
+    # ball's nearest vector: from the ball's surface to the face, -x of the object frame, 0.45 m long
+    np.testing.assert_allclose(R.quat_rotate_inverse(oq[0], near[0, 1]), [-0.45, 0.0, 0.0], atol=1e-6)
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 25.0, 80.0])
+def test_tilted_capsule_over_face_is_exact(tilt_deg):
+    """A capsule (r 3 cm, half-length 10 cm) tilted about y, its lower end 4 cm above a box's top face: the
+    closest point is the lower hemisphere's bottom, so sd = 0.04 exactly at any tilt; pushed 1 cm into the
+    face it is -0.01 and the nearest vector points straight up."""
+    obj = trimesh.creation.box(extents=(1.0, 1.0, 0.4))  # top face z = 0.2
+    r, h = 0.03, 0.10
+    prims = [Primitive(0, "capsule", np.array([r, h, 0]), np.zeros(3), IDENT)]
+    surface = surface_from_primitives(prims, ["arm"], spacing=0.03)
+    tilt = np.deg2rad(tilt_deg)
+    q = R.axis_angle_to_quat(np.array([0.0, tilt, 0.0]))
+    for gap in (0.04, -0.01):
+        low_end = h * np.cos(tilt) + r  # body origin height above the lowest capsule point
+        bp = np.array([[[0.05, -0.02, 0.2 + gap + low_end]]])
+        sd, near = body_object_distances(surface, bp, q[None, None], np.zeros((1, 3)), IDENT[None],
+                                         MeshBackend(obj.vertices, obj.faces))
+        assert sd[0, 0] == pytest.approx(gap, abs=1e-6)
+        np.testing.assert_allclose(near[0, 0], [0.0, 0.0, -gap], atol=1e-6)
 
 
 def test_mesh_backend_inside_outside_sign_on_open_mesh():

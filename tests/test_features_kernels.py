@@ -132,9 +132,25 @@ def test_surface_budget_and_empty_body():
              Primitive(2, "sphere", np.array([0.01, 0, 0]), np.zeros(3), ident)]
     s = surface_from_primitives(prims, ["big", "none", "tiny"], spacing=0.03, min_points=8, max_points=64)
     c = s.counts
-    assert c[1] == 1 and np.all(s.points[s.offsets[1]] == 0)  # body without geometry: its origin
-    assert 8 <= c[2] <= 10 and 60 <= c[0] <= 80  # clipped budgets (box adds its 8 corners)
+    assert c[1] == 1 and np.all(s.points[s.offsets[1]] == 0) and s.radius[s.offsets[1]] == 0  # origin
+    assert c[2] == 1 and s.radius[s.offsets[2]] == pytest.approx(0.01)  # a sphere is one swept sample
+    assert 60 <= c[0] <= 80 and np.all(s.radius[:c[0]] == 0)  # clipped budget (box adds its 8 corners)
     assert np.all(np.diff(s.body_index) >= 0)
+    flat = surface_from_primitives(prims, ["big", "none", "tiny"], spacing=0.03, swept=False)
+    assert 8 <= flat.counts[2] <= 10 and np.all(flat.radius == 0)
+
+
+def test_capsule_axis_samples():
+    q = R.axis_angle_to_quat(np.array([0.0, 0.4, 0.0]))
+    pos = np.array([0.0, 0.1, 0.2])
+    r, h = 0.02, 0.1
+    s = surface_from_primitives([Primitive(0, "capsule", np.array([r, h, 0]), pos, q)], ["arm"], spacing=0.03)
+    axis = R.quat_rotate(q, np.array([0.0, 0.0, 1.0]))
+    along = (s.points - pos) @ axis
+    np.testing.assert_allclose(np.linalg.norm((s.points - pos) - along[:, None] * axis, axis=1), 0, atol=1e-6)
+    assert along.min() == pytest.approx(-h, abs=1e-6) and along.max() == pytest.approx(h, abs=1e-6)
+    assert np.diff(np.sort(along)).max() <= r + 1e-6  # spacing <= min(spacing, r)
+    np.testing.assert_allclose(s.radius, r)
 
 
 def test_lowest_point_of_tilted_box():
@@ -145,6 +161,15 @@ def test_lowest_point_of_tilted_box():
     p = np.array([[[0.0, 0.0, 0.5]]])
     expect = 0.5 - (half[0] * np.sin(ang) + half[2] * np.cos(ang))
     assert lowest_point_height(s, p, q)[0, 0] == pytest.approx(expect, abs=1e-6)
+    # the fused path (heights from the object-frame samples, any object pose) agrees
+    from interprior.features.distances import MeshBackend, body_object_distances
+
+    box = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T * 0.1
+    faces = __import__("trimesh").convex.convex_hull(box).faces
+    oq = R.axis_angle_to_quat(np.array([[0.3, 0.2, -1.0]]))
+    *_, low = body_object_distances(s, p, q, np.array([[0.4, -0.2, 0.3]]), oq, MeshBackend(box, faces),
+                                    with_heights=True)
+    assert low[0, 0] == pytest.approx(expect, abs=1e-6)
 
 
 def test_object_lowest_height_rotated_cube():

@@ -5,10 +5,18 @@ Two sources, in order of preference:
 * SMPL-family mesh vertices segmented per body (when body-model files exist; see
   :func:`surface_from_vertex_segmentation`), the geometry InterMimic's upstream labels were computed on;
 * the embodiment's **collision primitives** (capsules, boxes, spheres, cylinders, meshes of the simulated
-  humanoid or the G1), sampled as surface points in each body's frame (:func:`surface_from_primitives`).
+  humanoid or the G1) in each body's frame (:func:`surface_from_primitives`).
 
-A :class:`BodySurface` stores the points *flat*, sorted by body: ``points (P, 3)`` metres in the frame of
-body ``body_index[p]`` and ``offsets (B + 1,)`` so that body ``b`` owns ``points[offsets[b]:offsets[b+1]]``.
+Samples are **swept spheres**: a sample is a point with a radius, and the body's signed distance is
+``min_p (sdf(p) - radius_p)``.  Spheres are one sample (their centre, exact); capsules are samples along
+their axis with the capsule radius — exact for a flat object face at any tilt (the minimum lies on a
+sampled end point or the axis is parallel to the face), and within ``0.12 r`` for an object edge across the
+axis (axis spacing <= r).  This needs ~5x fewer lookups than surface points and is more accurate.  Boxes,
+cylinders, ellipsoids and meshes are sampled on their surface (radius 0, boxes with their corners).
+
+A :class:`BodySurface` stores the samples *flat*, sorted by body: ``points (P, 3)`` metres in the frame of
+body ``body_index[p]``, ``radius (P,)`` metres, and ``offsets (B + 1,)`` so that body ``b`` owns
+``points[offsets[b]:offsets[b+1]]``.
 Flat storage lets small finger bodies carry few points and the torso many without padding waste; per-body
 reductions use :func:`segment_min` (``numpy.minimum.reduceat``).
 """
@@ -54,6 +62,14 @@ class BodySurface:
     offsets: np.ndarray  # (B + 1,) int64
     source: str = "collision_primitives"  # or "mesh_vertices"
     attrs: dict = field(default_factory=dict)
+    radius: np.ndarray | None = None  # (P,) float32 metres (swept spheres); None = all zero
+
+    def __post_init__(self) -> None:
+        if self.radius is None:
+            self.radius = np.zeros(len(self.points), np.float32)
+        self.radius = np.asarray(self.radius, np.float32)
+        if self.radius.shape != (len(self.points),):
+            raise ValueError(f"radius must be ({len(self.points)},), got {self.radius.shape}")
 
     @property
     def num_bodies(self) -> int:
@@ -64,7 +80,7 @@ class BodySurface:
         return np.diff(self.offsets)
 
     def to_world(self, body_pos: np.ndarray, body_quat: np.ndarray) -> np.ndarray:
-        """World positions ``(T, P, 3)`` m of the samples for body poses ``body_pos (T, B, 3)`` m and
+        """World positions ``(T, P, 3)`` m of the sample centres for body poses ``body_pos (T, B, 3)`` m and
         ``body_quat (T, B, 4)`` wxyz (world)."""
         rot = R.quat_to_matrix(np.asarray(body_quat, np.float32))[:, self.body_index]  # (T, P, 3, 3)
         return np.einsum("tpij,pj->tpi", rot, self.points) + np.asarray(body_pos, np.float32)[:, self.body_index]
@@ -194,31 +210,63 @@ def sample_primitive(p: Primitive, n: int, seed: int = 0) -> np.ndarray:
     return np.asarray(local) @ rot.T + np.asarray(p.pos, dtype=np.float64)
 
 
+def sweep_primitive(p: Primitive, spacing: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Swept-sphere samples of a sphere or capsule: ``(centres (n, 3) body frame m, radii (n,) m)``;
+    None for other kinds.  Capsule axis samples include both end points, spaced <= ``min(spacing, r)``."""
+    s = np.asarray(p.size, dtype=np.float64)
+    if p.kind == "sphere":
+        local = np.zeros((1, 3))
+    elif p.kind == "capsule":
+        r, h = s[0], s[1]
+        n = max(2, int(np.ceil(2 * h / max(min(spacing, r), 1e-6))) + 1) if h > 0 else 1
+        local = np.zeros((n, 3))
+        local[:, 2] = np.linspace(-h, h, n) if n > 1 else 0.0
+    else:
+        return None
+    rot = R.quat_to_matrix(np.asarray(p.quat, dtype=np.float64))
+    return local @ rot.T + np.asarray(p.pos, dtype=np.float64), np.full(len(local), s[0])
+
+
 def surface_from_primitives(
     primitives: list[Primitive],
     body_names: list[str],
     spacing: float = 0.03,
     min_points: int = 8,
     max_points: int = 96,
+    swept: bool = True,
 ) -> BodySurface:
-    """Sample every body's primitives at about one point per ``spacing**2`` m^2 of surface, clipped to
-    ``[min_points, max_points]`` per body.  A body without primitives gets its origin as its one point
+    """Samples of every body's primitives: spheres and capsules as swept spheres (``swept``, see the module
+    docstring), the other kinds at about one surface point per ``spacing**2`` m^2, clipped to
+    ``[min_points, max_points]`` per body.  A body without primitives gets its origin as its one sample
     (so every body has a distance)."""
     per_body: list[list[Primitive]] = [[] for _ in body_names]
     for p in primitives:
         if not 0 <= p.body < len(body_names):
             raise ValueError(f"primitive on body index {p.body}, but only {len(body_names)} bodies")
         per_body[p.body].append(p)
-    pts, idx = [], []
+    pts, rad, idx = [], [], []
     for b, prims in enumerate(per_body):
-        if not prims:
-            chunk = np.zeros((1, 3))
-        else:
-            areas = np.array([primitive_area(p) for p in prims])
+        chunks, radii = [], []
+        surface_prims = []
+        for p in prims:
+            sw = sweep_primitive(p, spacing) if swept else None
+            if sw is None:
+                surface_prims.append(p)
+            else:
+                chunks.append(sw[0])
+                radii.append(sw[1])
+        if surface_prims:
+            areas = np.array([primitive_area(p) for p in surface_prims])
             total = int(np.clip(np.ceil(areas.sum() / spacing**2), min_points, max_points))
             share = np.maximum(1, np.round(total * areas / max(areas.sum(), 1e-12))).astype(int)
-            chunk = np.concatenate([sample_primitive(p, k, seed=b) for p, k in zip(prims, share, strict=True)], axis=0)
+            for p, k in zip(surface_prims, share, strict=True):
+                chunks.append(sample_primitive(p, k, seed=b))
+                radii.append(np.zeros(len(chunks[-1])))
+        if not chunks:
+            chunks, radii = [np.zeros((1, 3))], [np.zeros(1)]
+        chunk = np.concatenate(chunks, axis=0)
         pts.append(chunk)
+        rad.append(np.concatenate(radii))
         idx.append(np.full(len(chunk), b, dtype=np.int32))
     counts = np.array([len(c) for c in pts])
     return BodySurface(
@@ -227,7 +275,8 @@ def surface_from_primitives(
         body_index=np.concatenate(idx),
         offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
         source="collision_primitives",
-        attrs={"spacing": spacing, "min_points": min_points, "max_points": max_points},
+        attrs={"spacing": spacing, "min_points": min_points, "max_points": max_points, "swept": swept},
+        radius=np.concatenate(rad).astype(np.float32),
     )
 
 

@@ -15,7 +15,6 @@ from interprior.features.body_surface import BodySurface
 from interprior.features.distances import (
     DistanceBackend,
     body_object_distances,
-    lowest_point_height,
     object_lowest_height,
 )
 from interprior.features.labels import (
@@ -60,10 +59,9 @@ def compute_contacts(
             f"sequence {seq.sequence_id!r} has {h.body_pos.shape[1]} bodies, the body surface "
             f"has {surface.num_bodies} ({surface.source})"
         )
-    sd, nearest = body_object_distances(surface, h.body_pos, h.body_quat, o.pos, o.quat, geometry.backend,
-                                        chunk_frames=chunk_frames)
+    sd, nearest, low = body_object_distances(surface, h.body_pos, h.body_quat, o.pos, o.quat, geometry.backend,
+                                             chunk_frames=chunk_frames, with_heights=True)
     body = body_contact_labels(sd, cfg.contact_distance, cfg.no_contact_distance)
-    low = lowest_point_height(surface, h.body_pos, h.body_quat)
     speed_xy = np.linalg.norm(np.asarray(h.body_lin_vel, np.float32)[..., :2], axis=-1)
     ground = ground_contact_labels(low, speed_xy, cfg.ground_height, cfg.ground_speed)
     obj_low = object_lowest_height(geometry.hull_vertices, o.pos, o.quat)

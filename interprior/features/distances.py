@@ -94,20 +94,25 @@ def grid_backend(grid) -> GridBackend:
 
 
 def _points_object_frame_t(surface: BodySurface, body_pos, body_quat, obj_pos, obj_quat):
-    """Torch kernel of :func:`points_in_object_frame`, result in the (3, T, P) layout."""
+    """Torch kernel of :func:`points_in_object_frame`, result in the (3, T, P) layout.
+
+    One small batched matmul per body, ``(T, 3, 3) @ (3, K_b)`` (measured 2x faster than gathering the
+    per-sample rotations, and than one padded matmul over all bodies).
+    """
     import torch
 
     r_o = torch.from_numpy(R.quat_to_matrix(np.asarray(obj_quat, np.float32)))  # (T, 3, 3)
     r_b = torch.from_numpy(R.quat_to_matrix(np.asarray(body_quat, np.float32)))  # (T, B, 3, 3)
-    rel = torch.einsum("tji,tbjk->iktb", r_o, r_b)  # (R_o^T R_b)[i, k] as (3, 3, T, B)
+    r_oi = r_o.transpose(-1, -2).unsqueeze(1)  # (T, 1, 3, 3) = R_o^T
+    rel = r_oi @ r_b  # (T, B, 3, 3)
     d = torch.from_numpy(np.asarray(body_pos, np.float32) - np.asarray(obj_pos, np.float32)[:, None])
-    off = torch.einsum("tji,tbj->itb", r_o, d)  # (3, T, B)
-    bi = torch.from_numpy(surface.body_index.astype(np.int64))
-    pts = torch.from_numpy(surface.points.T.copy())  # (3, P)
-    g = rel.index_select(3, bi)  # (3, 3, T, P)
-    out = off.index_select(2, bi)  # (3, T, P)
-    for k in range(3):
-        out += g[:, k] * pts[k]
+    off = (r_oi @ d.unsqueeze(-1)).squeeze(-1)  # (T, B, 3)
+    pts = torch.from_numpy(np.ascontiguousarray(surface.points.T))  # (3, P)
+    out = torch.empty((3, rel.shape[0], pts.shape[1]), dtype=torch.float32)
+    offsets = surface.offsets
+    for b in range(surface.num_bodies):
+        s, e = int(offsets[b]), int(offsets[b + 1])
+        out[:, :, s:e] = (torch.matmul(rel[:, b], pts[:, s:e]) + off[:, b, :, None]).permute(1, 0, 2)
     return out
 
 
@@ -134,12 +139,16 @@ def body_object_distances(
     obj_quat: np.ndarray,
     backend: DistanceBackend,
     chunk_frames: int = 128,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance ``(T, B)`` m and nearest vector ``(T, B, 3)`` m (world) of every body to the object.
+    with_heights: bool = False,
+):
+    """Signed distance ``(T, B)`` m and nearest vector ``(T, B, 3)`` m (world) of every body to the object
+    (plus, with ``with_heights``, each body's lowest-point height ``(T, B)`` m, as
+    :func:`lowest_point_height`, from the same transformed samples).
 
     Inputs as in :func:`points_in_object_frame`; ``backend(points (N, 3), with_vector)`` maps object-frame
     points to (sd, vector).  Two passes per chunk of ``chunk_frames`` frames: distances only at every
-    sample, a per-body segment minimum, then the nearest-surface vector only at the B minimising samples.
+    sample (minus the sample's swept radius), a per-body segment minimum, then the nearest-surface vector
+    only at the B minimising samples (from the body's closest, or when penetrating deepest, point).
     """
     import torch
 
@@ -150,29 +159,46 @@ def body_object_distances(
         raise ValueError(f"body_pos has shape {body_pos.shape}, the surface has {nb} bodies")
     sd_out = np.empty((t_total, nb), np.float32)
     vec_out = np.empty((t_total, nb, 3), np.float32)
+    low_out = np.empty((t_total, nb), np.float32) if with_heights else None
     p_total = len(surface.points)
+    swept = bool(np.any(surface.radius > 0))
     for s in range(0, t_total, chunk_frames):
         e = min(s + chunk_frames, t_total)
         pts = _points_object_frame_t(surface, body_pos[s:e], body_quat[s:e], obj_pos[s:e], obj_quat[s:e])
+        if with_heights:  # world z = (R_o p_obj)_z + p_o,z: one row of R_o
+            rz = torch.from_numpy(R.quat_to_matrix(np.asarray(obj_quat[s:e], np.float32))[:, 2, :])  # (T, 3)
+            z = (rz.T[:, :, None] * pts).sum(0).numpy() + np.asarray(obj_pos[s:e, 2:3], np.float32) - surface.radius
+            low_out[s:e] = np.minimum.reduceat(z, surface.offsets[:-1], axis=-1)
         sd, _ = backend(pts.reshape(3, -1).T, with_vector=False)
-        mins, arg = segment_min(np.asarray(sd).reshape(e - s, p_total), surface.offsets)
+        sd = np.asarray(sd).reshape(e - s, p_total)
+        if swept:
+            sd = sd - surface.radius
+        mins, arg = segment_min(sd, surface.offsets)
         flat = torch.from_numpy((arg + p_total * np.arange(e - s)[:, None]).reshape(-1))
-        best = pts.reshape(3, -1).index_select(1, flat).T  # (T*B, 3) minimising samples
-        _, vec = backend(best, with_vector=True)
+        best = pts.reshape(3, -1).index_select(1, flat).T  # (T*B, 3) minimising sample centres
+        sd_c, vec = backend(best, with_vector=True)
+        vec = np.asarray(vec).reshape(e - s, nb, 3)
+        if swept:
+            # centre -> its nearest surface point is vec (|vec| = |sd_c|); the swept sphere's closest (or
+            # deepest) point is radius further along it: scale by sd_body / sd_centre.
+            sd_c = np.asarray(sd_c).reshape(e - s, nb)
+            safe = np.abs(sd_c) > 1e-7
+            vec = vec * np.where(safe, mins / np.where(safe, sd_c, 1.0), 0.0)[..., None]
         sd_out[s:e] = mins
         # object-frame vector -> world
-        vec_out[s:e] = R.quat_rotate(np.asarray(obj_quat[s:e], np.float32)[:, None], np.asarray(vec).reshape(e - s, nb, 3))
-    return sd_out, vec_out
+        vec_out[s:e] = R.quat_rotate(np.asarray(obj_quat[s:e], np.float32)[:, None], vec.astype(np.float32))
+    return (sd_out, vec_out, low_out) if with_heights else (sd_out, vec_out)
 
 
 def lowest_point_height(surface: BodySurface, body_pos: np.ndarray, body_quat: np.ndarray) -> np.ndarray:
-    """Height above the floor (world z, metres) of each body's lowest surface sample, ``(T, B)``.
+    """Height above the floor (world z, metres) of each body's lowest point, ``(T, B)`` (a swept sample's
+    lowest point is its centre minus its radius).
 
     ``body_pos (T, B, 3)`` m, ``body_quat (T, B, 4)`` wxyz world.  Only the z row of each rotation is needed.
     """
     r = R.quat_to_matrix(np.asarray(body_quat, np.float32))[..., 2, :]  # (T, B, 3): world z of body axes
     z = np.einsum("tpj,pj->tp", r[:, surface.body_index], surface.points)
-    z += np.asarray(body_pos, np.float32)[:, surface.body_index, 2]
+    z += np.asarray(body_pos, np.float32)[:, surface.body_index, 2] - surface.radius
     return np.minimum.reduceat(z, surface.offsets[:-1], axis=-1)
 
 
