@@ -106,7 +106,7 @@ def disk_windows(path: Path, n: int, rng) -> tuple[float, float]:
         picks = rng.integers(0, len(ids), n)
         starts = (rng.random(n) * (lengths[picks] - WINDOW + 1)).astype(int)
         with Clock() as c:
-            for p, s in zip(picks.tolist(), starts.tolist()):
+            for p, s in zip(picks.tolist(), starts.tolist(), strict=True):
                 ref.read_window(ids[p], s, WINDOW)
         return n / c.wall, n / c.cpu
 
@@ -115,7 +115,7 @@ def memory_windows(mem: InMemoryCorpus, n: int, rng) -> tuple[float, float]:
     picks = rng.integers(0, len(mem), n)
     starts = (rng.random(n) * (mem.lengths[picks] - WINDOW + 1)).astype(int)
     t = time.perf_counter()
-    for p, s in zip(picks.tolist(), starts.tolist()):
+    for p, s in zip(picks.tolist(), starts.tolist(), strict=True):
         mem.window(p, s, WINDOW)
     single = n / (time.perf_counter() - t)
     t = time.perf_counter()

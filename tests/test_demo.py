@@ -32,7 +32,7 @@ def test_skeleton_is_the_intermimic_humanoid():
 
 def test_walk_then_lift(clip):
     seq, mesh, ev = clip
-    I = procedural.BODY_NAMES.index
+    idx = procedural.BODY_NAMES.index
     pos = seq.human.body_pos.astype(np.float64)
     T = seq.num_frames
     g = ev["grasp_frame"]
@@ -40,28 +40,28 @@ def test_walk_then_lift(clip):
     assert 1.5 < pos[g, 0, 0] - pos[0, 0, 0] < 4.5
     # squats for the grasp: pelvis clearly lower than standing, head upright at the start and the end
     assert pos[g, 0, 2] < pos[0, 0, 2] - 0.2
-    assert pos[0, I("Head"), 2] > 1.4 and pos[-1, I("Head"), 2] > 1.4
+    assert pos[0, idx("Head"), 2] > 1.4 and pos[-1, idx("Head"), 2] > 1.4
     # the box rests on the floor (lowest vertex at z = 0) and does not move before the grasp
     verts = R.quat_rotate(seq.object.quat[:g, None].astype(np.float64), mesh.vertices[None].astype(np.float64))
     low = (verts + seq.object.pos[:g, None])[..., 2].min(axis=1)
     np.testing.assert_allclose(low, 0.0, atol=1e-5)
     assert np.ptp(seq.object.pos[:g], axis=0).max() < 1e-6
     # after the grasp the box moves rigidly with the wrists: constant offset from their midpoint
-    mid = (pos[:, I("L_Wrist")] + pos[:, I("R_Wrist")]) / 2
+    mid = (pos[:, idx("L_Wrist")] + pos[:, idx("R_Wrist")]) / 2
     rel = seq.object.pos[g:].astype(np.float64) - mid[g:]
     assert np.ptp(rel, axis=0).max() < 1e-5
     assert seq.object.pos[-1, 2] > 0.5  # lifted
     # the wrists are on the box's sides at the grasp: distance between them = box width + palms
     width = float(mesh.attrs["size"][1])
-    assert np.linalg.norm((pos[g, I("L_Wrist")] - pos[g, I("R_Wrist")])[:2]) == pytest.approx(width + 0.07, abs=1e-3)
+    assert np.linalg.norm((pos[g, idx("L_Wrist")] - pos[g, idx("R_Wrist")])[:2]) == pytest.approx(width + 0.07, abs=1e-3)
     assert T == pytest.approx(30 * (3.0 + 1.2 + 0.4 + 1.4 + 0.4), abs=1)
 
 
 def test_stance_foot_does_not_slide(clip):
     """While walking, at every frame one ankle is planted: its horizontal speed is ~0."""
     seq, _, ev = clip
-    I = procedural.BODY_NAMES.index
-    ankles = seq.human.body_pos[:, [I("L_Ankle"), I("R_Ankle")], :2].astype(np.float64)
+    idx = procedural.BODY_NAMES.index
+    ankles = seq.human.body_pos[:, [idx("L_Ankle"), idx("R_Ankle")], :2].astype(np.float64)
     speed = np.linalg.norm(np.diff(ankles, axis=0), axis=-1) * 30.0  # (T-1, 2) m/s
     walking = slice(15, 80)
     assert np.all(speed[walking].min(axis=1) < 1e-4)

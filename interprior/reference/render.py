@@ -65,7 +65,7 @@ class _Frame:
         if centre is None:
             centre, half = _view(seq, t)
         p = seq.human.body_pos[t]
-        for line, (a, b) in zip(self.bones, self.pairs):
+        for line, (a, b) in zip(self.bones, self.pairs, strict=True):
             line.set_data_3d(*np.stack([p[a], p[b]], axis=1))
         self.joints.set_data_3d(*p.T)
         if self.poly is not None:
