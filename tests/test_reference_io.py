@@ -261,3 +261,17 @@ def test_format_doc_example_runs_without_interprior(tmp_path: Path):
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "procedural_walk_lift_000" in r.stdout and path.exists()
+
+
+def test_reader_keeps_a_bounded_number_of_sequences_open(tmp_path: Path, monkeypatch):
+    from interprior.reference import reader
+
+    monkeypatch.setattr(reader, "MAX_OPEN_SEQUENCES", 2)
+    c = demo_corpus(4)
+    path = io.write_corpus(tmp_path / "c.h5", c)
+    with io.open_reference(path) as ref:
+        for _ in range(2):
+            for sid, seq in c.sequences.items():
+                np.testing.assert_array_equal(ref.read_window(sid, 3, 5).human.body_pos, seq.human.body_pos[3:8])
+                assert len(ref._handles) <= 2
+        assert list(ref._handles) == list(c.sequences)[-2:]  # the two most recently used

@@ -6,6 +6,7 @@ touches are read and decompressed, with little per-call overhead.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -16,6 +17,9 @@ from interprior import __version__
 from interprior.errors import FormatVersionError, InputError
 from interprior.reference import schema as S
 from interprior.reference.layout import HIDDEN_PREFIX, STATIC_FIELDS, _attr_value, _strings, read_attrs
+
+MAX_OPEN_SEQUENCES = 256
+"""Sequences whose dataset ids a :class:`ReferenceFile` keeps open (least recently used are closed)."""
 
 
 def open_h5_checked(path: str | Path, mode: str = "r") -> h5py.File:
@@ -58,7 +62,8 @@ class ReferenceFile:
         self.path = Path(path)
         self.h5 = open_h5_checked(self.path)
         self._seqs = self.h5["sequences"] if "sequences" in self.h5 else {}
-        self._handles: dict[str, tuple] = {}
+        self._handles: OrderedDict[str, tuple] = OrderedDict()  # LRU of per-sequence dataset ids
+        self._mspaces: dict[tuple, h5py.h5s.SpaceID] = {}
         self._embodiments: dict[str, S.Embodiment] | None = None
         self._objects: dict[str, S.ObjectMesh] | None = None
 
@@ -70,6 +75,7 @@ class ReferenceFile:
 
     def close(self) -> None:
         self._handles.clear()
+        self._mspaces.clear()
         self.h5.close()
 
     @property
@@ -136,10 +142,15 @@ class ReferenceFile:
                     for name, ds in g[grp].items():
                         if isinstance(ds, h5py.Dataset) and not name.startswith(HIDDEN_PREFIX):
                             key = f"{grp}/{name}"
-                            dsets.append((key, ds.id, ds.shape, ds.dtype, key not in STATIC_FIELDS and ds.ndim > 0))
+                            dsets.append((key, ds.id, ds.shape, ds.dtype, key not in STATIC_FIELDS and ds.ndim > 0,
+                                          ds.id.get_space()))
             contact_attrs = read_attrs(g["contact"]) if "contact" in g else {}
             h = (meta, int(g.attrs["num_frames"]), dsets, contact_attrs)
             self._handles[seq_id] = h
+            if len(self._handles) > MAX_OPEN_SEQUENCES:  # bound open ids (each holds an HDF5 chunk cache)
+                self._handles.popitem(last=False)
+        else:
+            self._handles.move_to_end(seq_id)
         return h
 
     def read_arrays(self, seq_id: str, start: int = 0, length: int | None = None) -> dict[str, np.ndarray]:
@@ -150,16 +161,19 @@ class ReferenceFile:
             raise InputError(self.path, f"sequences/{seq_id}",
                              f"window [{start}, {stop}) is outside the sequence's {T} frames")
         out = {}
-        for key, dsid, shape, dtype, timed in dsets:
+        for key, dsid, shape, dtype, timed, fspace in dsets:
             if not timed or (start == 0 and stop == shape[0]):
                 arr = np.empty(shape, dtype=dtype)
                 if arr.size:
                     dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
             else:
-                arr = np.empty((stop - start,) + shape[1:], dtype=dtype)
-                fspace = dsid.get_space()
-                fspace.select_hyperslab((start,) + (0,) * (len(shape) - 1), arr.shape)
-                dsid.read(h5py.h5s.create_simple(arr.shape), fspace, arr)
+                wshape = (stop - start,) + shape[1:]
+                arr = np.empty(wshape, dtype=dtype)
+                fspace.select_hyperslab((start,) + (0,) * (len(shape) - 1), wshape)
+                mspace = self._mspaces.get(wshape)
+                if mspace is None:
+                    mspace = self._mspaces[wshape] = h5py.h5s.create_simple(wshape)
+                dsid.read(mspace, fspace, arr)
             out[key] = arr
         return out
 
