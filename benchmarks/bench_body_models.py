@@ -80,8 +80,8 @@ def bench_vertices(bm: BodyModel, frames: int, repeats: int, device: str) -> lis
     rows = []
     for corr in (True, False):
         for chunk in (64, 256):
-            dt = _best(lambda: bm.vertices(pose, trans, betas, pose_correctives=corr, chunk=chunk, device=device),
-                       repeats)
+            dt = _best(lambda c=corr, k=chunk: bm.vertices(pose, trans, betas, pose_correctives=c, chunk=k,
+                                                           device=device), repeats)
             rows.append({"name": f"vertices {bm.model_type} V={bm.arrays.v_template.shape[0]}, "
                                  f"correctives={'on' if corr else 'off'}, chunk {chunk}, {device}",
                          "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "target": 5e3})

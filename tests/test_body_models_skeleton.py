@@ -56,10 +56,16 @@ def test_intermimic_order_matches_omomo_xml():
     assert names == list(sk.INTERMIMIC_BODY_NAMES)
     assert [int(m.body_parentid[i]) - 1 for i in range(1, m.nbody)] == sk.INTERMIMIC_PARENTS.tolist()
     # the maps send SMPL-H/SMPL-X joints to the same-named InterMimic body
+    body = {"Pelvis": "pelvis", "Hip": "hip", "Knee": "knee", "Ankle": "ankle", "Toe": "foot", "Torso": "spine1",
+            "Spine": "spine2", "Chest": "spine3", "Neck": "neck", "Head": "head", "Thorax": "collar",
+            "Shoulder": "shoulder", "Elbow": "elbow", "Wrist": "wrist"}
     for k, name in enumerate(sk.INTERMIMIC_BODY_NAMES):
-        h = sk.SMPLH_JOINT_NAMES[sk.SMPLH_TO_INTERMIMIC[k]]
-        x = sk.SMPLX_JOINT_NAMES[sk.SMPLX_TO_INTERMIMIC[k]]
-        assert h == x
+        side, _, part = name.rpartition("_")
+        expect = body.get(part, part.lower())
+        if side:
+            expect = {"L": "left_", "R": "right_"}[side] + expect
+        assert sk.SMPLH_JOINT_NAMES[sk.SMPLH_TO_INTERMIMIC[k]] == expect, name
+        assert sk.SMPLX_JOINT_NAMES[sk.SMPLX_TO_INTERMIMIC[k]] == expect, name
     assert sk.SMPLH_JOINT_NAMES[sk.SMPLH_TO_INTERMIMIC[18]] == "left_index1"
     assert sk.SMPLH_JOINT_NAMES[sk.SMPLH_TO_INTERMIMIC[14]] == "left_collar"
 

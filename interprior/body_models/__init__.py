@@ -43,7 +43,12 @@ from interprior.body_models.humanoid import (
     smpl_to_humanoid_bodies,
 )
 from interprior.body_models.kinematics import forward_kinematics
-from interprior.body_models.model_files import ENV_VAR, find_model_file, read_model_arrays, resolve_body_models_dir
+from interprior.body_models.model_files import (
+    ENV_VAR,
+    find_model_file,
+    read_model_arrays,
+    resolve_body_models_dir,
+)
 from interprior.body_models.skeleton import (
     INTERMIMIC_BODY_NAMES,
     INTERMIMIC_PARENTS,

@@ -58,3 +58,38 @@ def fk_kernel(a, off, parents, trans, P, Q):  # pragma: no cover - compiled
                 P[t, j, 0] = P[t, p, 0] + vx + aw * tx + (ay * tz - az * ty)
                 P[t, j, 1] = P[t, p, 1] + vy + aw * ty + (az * tx - ax * tz)
                 P[t, j, 2] = P[t, p, 2] + vz + aw * tz + (ax * ty - ay * tx)
+
+
+@numba.njit(cache=True, fastmath=True, nogil=True)
+def skin_kernel(A, vp, indptr, indices, data, trans, out):  # pragma: no cover - compiled
+    """Sparse LBS: out[t, v] = sum_k w_vk (R_k vp[t, v] + t_k) + trans[t].
+
+    ``A`` (n, J, 12) float32 rows of the (3, 4) rest->posed transforms; ``vp`` (n, V, 3) posed-rest vertices (may be
+    a stride-0 broadcast); CSR weights ``indptr`` (V+1,), ``indices``, ``data``; ``trans`` (n, 3); ``out`` (n, V, 3).
+    """
+    n = A.shape[0]
+    V = vp.shape[1]
+    for t in range(n):
+        for v in range(V):
+            m0 = m1 = m2 = m3 = m4 = m5 = m6 = m7 = m8 = m9 = m10 = m11 = 0.0
+            for q in range(indptr[v], indptr[v + 1]):
+                j = indices[q]
+                w = data[q]
+                m0 += w * A[t, j, 0]
+                m1 += w * A[t, j, 1]
+                m2 += w * A[t, j, 2]
+                m3 += w * A[t, j, 3]
+                m4 += w * A[t, j, 4]
+                m5 += w * A[t, j, 5]
+                m6 += w * A[t, j, 6]
+                m7 += w * A[t, j, 7]
+                m8 += w * A[t, j, 8]
+                m9 += w * A[t, j, 9]
+                m10 += w * A[t, j, 10]
+                m11 += w * A[t, j, 11]
+            x = vp[t, v, 0]
+            y = vp[t, v, 1]
+            z = vp[t, v, 2]
+            out[t, v, 0] = m0 * x + m1 * y + m2 * z + m3 + trans[t, 0]
+            out[t, v, 1] = m4 * x + m5 * y + m6 * z + m7 + trans[t, 1]
+            out[t, v, 2] = m8 * x + m9 * y + m10 * z + m11 + trans[t, 2]

@@ -153,7 +153,7 @@ class BodyModel:
             return np.concatenate(parts, axis=1)
         hands = [self._hand_aa(h, side, T) for side, h in ((0, left_hand_pose), (1, right_hand_pose))]
         if self.model_type == "smplx":
-            for name, p in (("jaw_pose", jaw_pose), ("leye_pose", leye_pose), ("reye_pose", reye_pose)):
+            for p in (jaw_pose, leye_pose, reye_pose):
                 parts.append(np.zeros((T, 1, 3)) if p is None else np.asarray(p, np.float64).reshape(T, 1, 3))
         return np.concatenate(parts + hands, axis=1)
 

@@ -2,9 +2,10 @@
 
 Two implementations (same maths as ``smplx.lbs.lbs``; tests check both against smplx to 1e-5 m):
 
-* ``lbs_cpu`` — numpy/scipy: rigid transforms from our FK kernel, pose correctives as one float32 GEMM, skinning
-  as a **sparse** product (SMPL-family weights have a handful of non-zeros per vertex, so a CSR matrix cuts the
-  skinning cost ~10x versus smplx's dense ``W @ A``).
+* ``lbs_cpu`` — numpy: rigid transforms from our FK kernel, pose correctives as one float32 GEMM, skinning as
+  **sparse** (SMPL-family weights have a handful of non-zeros per vertex: smplx's dense ``W @ A`` costs V·J·16
+  multiply-adds per frame, the sparse form V·nnz·12), fused with the vertex transform in a numba kernel
+  (fallback without numba: scipy CSR product + einsum).
 * ``lbs_torch`` — torch, dense like smplx (``batch_rigid_transform``), for CUDA devices.
 
 Inputs: ``pose`` (T, J, 3) axis-angle rad (hand mean already added); ``trans`` (T, 3) m; ``v_shaped`` (V, 3) and
@@ -27,9 +28,17 @@ class SkinningCache:
         import scipy.sparse
 
         self.posedirs32 = np.ascontiguousarray(posedirs, dtype=np.float32)  # (P, 3V)
-        self.weights_csr = scipy.sparse.csr_matrix(np.asarray(weights, dtype=np.float32))  # (V, J)
-        self.weights = weights
+        self.weights = np.asarray(weights, dtype=np.float64)
+        self.weights_csr = scipy.sparse.csr_matrix(self.weights.astype(np.float32))  # (V, J)
         self.torch: dict = {}
+
+
+def _skin_kernel():
+    try:
+        from interprior.body_models._fk_numba import skin_kernel
+    except ImportError:
+        return None
+    return skin_kernel
 
 
 def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_correctives=True, chunk=256):
@@ -57,13 +66,19 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
             vp = vs32[None] + (torch.from_numpy(feat) @ posedirs_t).numpy().reshape(n, V, 3)
         else:
             vp = np.broadcast_to(vs32, (n, V, 3))
-        A12 = np.ascontiguousarray(A.transpose(1, 0, 2, 3).reshape(J, n * 12))
-        Tv = (cache.weights_csr @ A12).reshape(V, n, 3, 4)  # blended transform per vertex and frame
-        vpt = vp.transpose(1, 0, 2)  # (V, n, 3)
-        out = np.einsum("vnij,vnj->vni", Tv[..., :3], vpt) + Tv[..., 3]
-        off = tr[s:s + n, None, :].astype(np.float32)
-        verts[s:s + n] = out.transpose(1, 0, 2) + off
-        joints_out[s:s + n] = joints + off
+        off = tr[s:s + n].astype(np.float32)
+        kernel = _skin_kernel()
+        if kernel is not None:  # fused sparse skinning (numba)
+            W = cache.weights_csr
+            out = np.empty((n, V, 3), dtype=np.float32)
+            kernel(np.ascontiguousarray(A.reshape(n, J, 12)), vp, W.indptr, W.indices, W.data, off, out)
+            verts[s:s + n] = out
+        else:  # scipy CSR product + per-vertex transform
+            A12 = np.ascontiguousarray(A.transpose(1, 0, 2, 3).reshape(J, n * 12))
+            Tv = (cache.weights_csr @ A12).reshape(V, n, 3, 4)
+            out = np.einsum("vnij,vnj->vni", Tv[..., :3], vp.transpose(1, 0, 2)) + Tv[..., 3]
+            verts[s:s + n] = out.transpose(1, 0, 2) + off[:, None]
+        joints_out[s:s + n] = joints + off[:, None]
     return verts, joints_out
 
 

@@ -95,7 +95,7 @@ def _capsule_mesh(c: Capsule, ring_sizes: list[int], n_cyl: int, n_cap: int, sta
         stations.append((c.b + d * c.r * np.sin(phi), c.r * np.cos(phi), 1 + c.r * np.sin(phi) / max(L, 1e-9)))
     verts, ts, rings = [c.a - d * c.r], [-c.r / max(L, 1e-9)], []
     nid = start + 1
-    for (ctr, rad, t), n in zip(stations, ring_sizes):
+    for (ctr, rad, t), n in zip(stations, ring_sizes, strict=True):
         ang = 2 * np.pi * np.arange(n) / n
         verts += list(ctr + rad * (np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * w))
         ts += [t] * n
@@ -105,7 +105,7 @@ def _capsule_mesh(c: Capsule, ring_sizes: list[int], n_cyl: int, n_cap: int, sta
     ts.append(1 + c.r / max(L, 1e-9))
     tip = nid
     faces = [(start, rings[0][(i + 1) % len(rings[0])], rings[0][i]) for i in range(len(rings[0]))]
-    for r0, r1 in zip(rings[:-1], rings[1:]):
+    for r0, r1 in zip(rings[:-1], rings[1:], strict=True):
         faces += _zip(r0, r1)
     faces += [(tip, rings[-1][i], rings[-1][(i + 1) % len(rings[-1])]) for i in range(len(rings[-1]))]
     return np.array(verts), faces, np.array(ts), (rings[n_cap], rings[n_cap + n_cyl - 1])
@@ -168,7 +168,7 @@ def build_mesh(model_type: str, num_vertices: int, num_faces: int, seed: int = 0
         delta = num_vertices - count()
     verts, faces, ts, bone_of, joint_rings = [], [], [], [], {}
     start = 0
-    for k, (c, (n_seg, n_cyl, n_cap)) in enumerate(zip(caps, plans)):
+    for k, (c, (n_seg, n_cyl, n_cap)) in enumerate(zip(caps, plans, strict=True)):
         sizes = [n_seg] * (n_cyl + 2 * n_cap)
         if k == torso:  # absorb the vertex-count remainder in the middle cylinder rings (not joint rings)
             mids = list(range(n_cap + 1, n_cap + n_cyl - 1))
