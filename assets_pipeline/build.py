@@ -149,6 +149,17 @@ def _assemble(tmp: Path, object_id: str, mesh, rep, hulls, hq, cfg: AssetConfig,
     return asset
 
 
+def decompose_with_fallback(col, dcfg: DecomposeConfig, watertight: bool, notes: list):
+    """CoACD, and V-HACD when CoACD fails (a native abort included); the fallback is noted in ``notes``."""
+    try:
+        return decompose(col, dcfg, watertight=watertight)
+    except Exception as exc:
+        if isinstance(exc, InterpriorError) or dcfg.method != "coacd":
+            raise
+        notes.append(f"CoACD failed ({type(exc).__name__}: {exc}); fell back to V-HACD")
+        return decompose(col, dataclasses.replace(dcfg, method="vhacd"), watertight=watertight)
+
+
 def build_object_asset(mesh_path: str | Path, out_dir: str | Path, cfg: AssetConfig | None = None,
                        object_id: str | None = None, force: bool = False, mesh=None,
                        source_sha: str | None = None) -> ObjectAsset:
@@ -177,13 +188,7 @@ def build_object_asset(mesh_path: str | Path, out_dir: str | Path, cfg: AssetCon
         fixed, rep, T = repair_mesh(raw, cfg.repair, source=mesh_path)
         col = collision_mesh(fixed, cfg.repair.collision_max_faces)
         rep.collision_faces = len(col.faces)
-        try:
-            hulls, hq = decompose(col, cfg.decompose, watertight=rep.watertight)
-        except Exception as exc:
-            if isinstance(exc, InterpriorError) or cfg.decompose.method != "coacd":
-                raise
-            rep.warnings.append(f"CoACD failed ({type(exc).__name__}: {exc}); fell back to V-HACD")
-            hulls, hq = decompose(col, dataclasses.replace(cfg.decompose, method="vhacd"), rep.watertight)
+        hulls, hq = decompose_with_fallback(col, cfg.decompose, rep.watertight, rep.warnings)
         with atomic_dir(folder) as tmp:
             _assemble(tmp, object_id, fixed, rep.to_dict(), hulls, hq.to_dict(), cfg, key, str(mesh_path), sha, T,
                       col, None)
@@ -208,11 +213,13 @@ def build_variants(base: ObjectAsset, out_dir: str | Path, aug: AugmentConfig, c
             out.append(hit)
             continue
         vm = apply_variant(mesh, p)
-        rep = dict(base.manifest["repair"])
+        rep = json.loads(json.dumps(base.manifest["repair"]))
         rep["watertight"] = bool(vm.is_watertight) if p.offset_applied else rep["watertight"]
         grid = sdf_info = None
         if p.offset_applied:  # new surface: new hulls
-            hulls, hq = decompose(collision_mesh(vm, cfg.repair.collision_max_faces), cfg.decompose, rep["watertight"])
+            notes = rep.setdefault("warnings", [])
+            hulls, hq = decompose_with_fallback(collision_mesh(vm, cfg.repair.collision_max_faces), cfg.decompose,
+                                                rep["watertight"], notes)
             hq = hq.to_dict()
         else:
             hulls = scale_hulls(base_hulls, p.scale)

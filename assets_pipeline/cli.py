@@ -31,13 +31,12 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help="Rebuild even when cached."),
     ) -> None:
         """Build object assets (cached by mesh sha256 + parameters: a rerun does no work)."""
-        from rich.console import Console
-        from rich.table import Table
-
         from interprior.assets_pipeline.build import AssetConfig, build_assets
         from interprior.assets_pipeline.decompose import DecomposeConfig
         from interprior.assets_pipeline.repair import RepairConfig
         from interprior.assets_pipeline.sdf_grid import SdfConfig
+        from rich.console import Console
+        from rich.table import Table
 
         console = Console()
         cfg = AssetConfig(

@@ -12,9 +12,9 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-
 from interprior.assets_pipeline.asset import ObjectAsset
 from interprior.assets_pipeline.build import AssetConfig, build_object_asset, mesh_sha256, object_id_from_path
+
 from interprior.errors import InputError
 
 
