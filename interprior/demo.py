@@ -28,6 +28,7 @@ STAGES: list[str] = [
     "interprior.demo:stage_show",  # interprior show -> demo_out/reference.png
     "interprior.datasets.demo:stage_convert",  # the clip in the InterAct npz layout -> interprior convert
     "interprior.sim.demo:stage_sim_playback",  # kinematic playback in MuJoCo with its tracking reward
+    "interprior.features.demo:stage_features",  # interprior features -> contact/* + demo_out/features.png
 ]
 
 

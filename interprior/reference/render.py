@@ -41,13 +41,18 @@ def _view(seq: S.Sequence, t: int, half: float = 1.1) -> tuple[np.ndarray, float
 class _Frame:
     """The artists of one 3D panel; :meth:`update` re-poses them (much faster than redrawing the axes)."""
 
-    def __init__(self, ax, seq: S.Sequence, parents: np.ndarray, mesh: S.ObjectMesh | None):
+    def __init__(self, ax, seq: S.Sequence, parents: np.ndarray, mesh: S.ObjectMesh | None, contact: bool = False):
         from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
         self.ax, self.seq, self.mesh = ax, seq, mesh
         self.pairs = [(int(p), j) for j, p in enumerate(parents) if p >= 0]
         self.bones = [ax.plot([], [], [], color="tab:blue", lw=2)[0] for _ in self.pairs]
         self.joints = ax.plot([], [], [], ".", color="navy", ms=2)[0]
+        # contact colouring (contact/*): red = body touches the object, green = foot on the ground, box green = held
+        self.contact = seq.contact if contact and seq.contact is not None else None
+        if self.contact is not None:
+            self.hits = ax.plot([], [], [], "o", color="red", ms=4)[0]
+            self.planted = ax.plot([], [], [], "s", color="limegreen", ms=3)[0]
         self.faces = _faces(mesh) if mesh is not None else None
         self.poly = None
         if mesh is not None:
@@ -68,6 +73,13 @@ class _Frame:
         for line, (a, b) in zip(self.bones, self.pairs, strict=True):
             line.set_data_3d(*np.stack([p[a], p[b]], axis=1))
         self.joints.set_data_3d(*p.T)
+        if self.contact is not None:
+            c = self.contact
+            self.hits.set_data_3d(*p[c.body[t] == 1].T)
+            if c.ground is not None:
+                self.planted.set_data_3d(*p[c.ground[t] == 1].T)
+            if self.poly is not None:
+                self.poly.set_facecolor("tab:green" if c.object[t] == 1 else "tab:orange")
         if self.poly is not None:
             v = _posed_vertices(self.mesh, seq.object.pos[t], seq.object.quat[t])
             self.poly.set_verts(v[self.faces])
@@ -85,7 +97,7 @@ class _Frame:
 
 
 def render_png(seq: S.Sequence, parents: np.ndarray, out: str | Path, mesh: S.ObjectMesh | None = None,
-               num_panels: int = 5, dpi: int = 110) -> Path:
+               num_panels: int = 5, dpi: int = 110, contact: bool = False) -> Path:
     """Filmstrip PNG of ``num_panels`` evenly spaced frames plus a top view; written atomically."""
     import matplotlib
 
@@ -98,7 +110,7 @@ def render_png(seq: S.Sequence, parents: np.ndarray, out: str | Path, mesh: S.Ob
     frames = np.unique(np.linspace(0, T - 1, num_panels).round().astype(int))
     fig = plt.figure(figsize=(3.3 * (len(frames) + 1), 3.6))
     for k, t in enumerate(frames):
-        _Frame(fig.add_subplot(1, len(frames) + 1, k + 1, projection="3d"), seq, parents, mesh).update(int(t))
+        _Frame(fig.add_subplot(1, len(frames) + 1, k + 1, projection="3d"), seq, parents, mesh, contact).update(int(t))
     ax = fig.add_subplot(1, len(frames) + 1, len(frames) + 1)
     ax.plot(*seq.human.root_pos[:, :2].T, color="tab:blue", label="root")
     ax.plot(*seq.object.pos[:, :2].T, color="tab:orange", label="object")
@@ -165,8 +177,9 @@ def render_video(seq: S.Sequence, parents: np.ndarray, out: str | Path, mesh: S.
 
 
 def render_sequence(path: str | Path, sequence_id: str, out: str | Path, num_panels: int = 5,
-                    progress: bool = False) -> Path:
-    """Render sequence ``sequence_id`` of reference file ``path`` to ``out`` (.png, .mp4 or .gif)."""
+                    progress: bool = False, contact: bool = False) -> Path:
+    """Render sequence ``sequence_id`` of reference file ``path`` to ``out`` (.png, .mp4 or .gif); ``contact``
+    colours the PNG by ``contact/*`` when the sequence has it."""
     from interprior.reference.io import open_reference
 
     with open_reference(path) as ref:
@@ -178,7 +191,7 @@ def render_sequence(path: str | Path, sequence_id: str, out: str | Path, num_pan
         mesh = ref.object(seq.meta.object_id)
     ext = Path(out).suffix.lower()
     if ext == ".png":
-        return render_png(seq, emb.parents, out, mesh, num_panels=num_panels)
+        return render_png(seq, emb.parents, out, mesh, num_panels=num_panels, contact=contact)
     if ext in (".mp4", ".gif"):
         return render_video(seq, emb.parents, out, mesh, progress=progress)
     raise InputError(out, None, "output must end in .png, .mp4 or .gif")
