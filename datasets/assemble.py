@@ -63,8 +63,9 @@ def local_quats(body_quat: np.ndarray) -> np.ndarray:
 
 def hinge_angles(body_quat: np.ndarray) -> np.ndarray:
     """The 153 hinge angles (T, 153) rad of the MuJoCo humanoid: intrinsic XYZ Euler angles of each local rotation
-    (formats.md §5.9 item 5: the three hinges of a body compose as x, then y, then z)."""
-    loc = local_quats(np.asarray(body_quat, dtype=np.float64))
+    (formats.md §5.9 item 5: the three hinges of a body compose as x, then y, then z). Local rotations are formed
+    in float32 (the stored precision; ~1e-7 rad), which halves the cost of this step."""
+    loc = local_quats(np.asarray(body_quat, dtype=np.float32))
     return R.quat_to_euler(loc, "XYZ").reshape(loc.shape[0], -1)
 
 
