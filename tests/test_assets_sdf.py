@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 import trimesh
-
 from interprior.assets_pipeline.sdf_grid import SdfConfig, build_sdf_grid, choose_grid, estimate_thinnest
+
 from interprior.geometry.sdf import query_sdf
 
 
