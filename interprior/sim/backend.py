@@ -142,7 +142,9 @@ class MujocoCBackend(Backend):
 class MujocoWarpBackend(Backend):
     """MuJoCo Warp (``pip install interprior[gpu]``) over the same compiled scene; arrays are torch views.
 
-    ``mujoco_warp`` is imported lazily; ``device`` is a warp device string ("cuda:0", or "cpu" for CI checks).
+    ``mujoco_warp`` is imported lazily; ``device`` is a warp device string ("cuda:0", or "cpu" for CI checks:
+    one CPU world reproduces the C backend's G1 + box trajectory to 2e-7 over 15 control steps, after a
+    one-off kernel compile of 1-3 min; ``tests/test_sim_warp.py``).
     Contact buffers are sized from the C engine's statistics (``nconmax`` per world, ``njmax`` rows per world).
     """
 
@@ -158,6 +160,10 @@ class MujocoWarpBackend(Backend):
         mujoco.mj_forward(self.model, self._host_data)
         with wp.ScopedDevice(device):
             self.wmodel = mjw.put_model(self.model)
+            try:  # the per-step "linesearch iterations limit reached" prints (measurements.md §3)
+                self.wmodel.opt.warn_overflow = 0
+            except AttributeError:  # pragma: no cover - older mujoco_warp
+                pass
             self.wdata = mjw.put_data(self.model, self._host_data, nworld=self.num_envs, nconmax=nconmax, njmax=njmax)
         self._t = {k: wp.to_torch(getattr(self.wdata, k)) for k in
                    ("qpos", "qvel", "ctrl", "xpos", "xquat", "cvel", "subtree_com", "sensordata", "qfrc_actuator")}
