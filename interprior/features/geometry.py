@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -81,5 +82,30 @@ def object_geometry(obj, assets_dir: str | Path | None = None, backend: str = "a
             raise FileNotFoundError(f"no SDF grid for object {obj.object_id!r} (reference extra 'sdf/*' or "
                                     f"{assets_dir}/<object>/sdf.npz); build one with `interprior assets build`")
     if grid is not None:
-        return grid_geometry(grid, obj.vertices)
+        err = grid_surface_error(grid, obj.vertices)
+        voxel = float(np.max(np.asarray(grid.spacing)))
+        if err > max(0.5 * voxel, 0.002):
+            msg = (f"SDF grid of object {obj.object_id!r} does not fit its mesh in the reference (median |sdf| at "
+                   f"the mesh vertices {err * 1e3:.1f} mm, voxel {voxel * 1e3:.1f} mm): another frame or mesh?")
+            if backend == "grid":
+                raise ValueError(msg)
+            warnings.warn(msg + " Using the exact mesh instead.", stacklevel=2)
+        else:
+            geo = grid_geometry(grid, obj.vertices)
+            geo.attrs["sdf_surface_error_m"] = err
+            return geo
     return mesh_geometry(obj.vertices, obj.faces)
+
+
+def grid_surface_error(grid, vertices: np.ndarray, max_points: int = 2000) -> float:
+    """Median |grid sdf| (m) at (up to ``max_points`` of) the mesh's own vertices ``(V, 3)`` m: about 0 when
+    grid and mesh share the object frame, several mm to cm when the grid belongs to a shifted/other mesh."""
+    import torch
+
+    from interprior.geometry.sdf import query_sdf
+
+    v = np.asarray(vertices, np.float32)
+    v = v[:: max(1, len(v) // max_points)]
+    with torch.no_grad():
+        d = query_sdf(grid, torch.from_numpy(np.ascontiguousarray(v)), return_vector=False)
+    return float(np.median(np.abs(d.numpy())))
