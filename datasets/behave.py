@@ -33,6 +33,7 @@ from .common import (
     load_json,
     load_mesh,
     load_npz,
+    object_id,
     register,
     require,
     sha256_files,
@@ -151,7 +152,8 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
 
     tpath = _template(root, obj, seq_dir)
     v, f = load_mesh(tpath)
-    mesh, _ = canonical_object(obj, v, f, tpath, G=RX_MINUS_90, center=v.mean(axis=0))
+    oid = object_id("behave", obj)
+    mesh, _ = canonical_object(oid, v, f, tpath, G=RX_MINUS_90, center=v.mean(axis=0))
     betas = betas_all[0]
     notes = []
     beta_dev = float(np.abs(betas_all - betas).max())
@@ -167,7 +169,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
     for k, (a, b) in enumerate(segs):
         sid = f"behave:{name}" if len(segs) == 1 else f"behave:{name}:seg{k}"
         meta = SequenceMeta(dataset="behave", source_file=str(hpath), source_sha256=sha, subject=subject,
-                            gender=gender, object_id=obj, fps=FPS, split=item.info.get("split"),
+                            gender=gender, object_id=oid, fps=FPS, split=item.info.get("split"),
                             action=parts[3] if len(parts) > 3 else None,
                             extra={"start_time_s": float(seconds[a]), "source_rows": f"{a}:{b}",
                                    "hands": "absolute (flat mean)", "split_rule": item.info.get("split_rule", ""),
@@ -177,7 +179,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
             trans=trans[a:b], betas=betas, rest=rest, skeleton_kind=kind, G=RX_MINUS_90, mesh=mesh,
             obj_pos=otrans[a:b], obj_rot=obj_rot[a:b], options=options, gender=gender,
         ))  # fmt: skip
-    return Converted(sequences=seqs, objects={obj: mesh}, notes=notes)
+    return Converted(sequences=seqs, objects={oid: mesh}, notes=notes)
 
 
 register(Converter("behave", discover, convert, help="BEHAVE 30 fps parameter release"))

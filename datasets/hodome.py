@@ -38,6 +38,7 @@ from .common import (
     load_json,
     load_mesh,
     load_npz,
+    object_id,
     register,
     require,
     resample_indices,
@@ -165,7 +166,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         otrans = as_array(a["object_T"], opath, "object_T", (T, 3))
         mpath = root / "scaned_object" / obj / f"{obj}_face1000.obj"
         v, f = load_mesh(mpath)
-        mesh, c = canonical_object(obj, v, f, mpath, G=RX_PLUS_90)
+        mesh, c = canonical_object(object_id("hodome", obj), v, f, mpath, G=RX_PLUS_90)
         otrans = otrans + np.einsum("tij,j->ti", orot, c)  # uncentred template: p = R c + T
         src_files = sorted((seq_dir / "smplh").glob("*.json")) + sorted(opath.glob("*.json"))
         frames, floor, model = a["frames"], "feet+object", "smplh"
@@ -195,7 +196,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         otrans = as_array(require(o, "object_T", opath), opath, "object_T", (T, 3))
         mpath = root / "scaned_object" / obj / f"{obj}_face1000.obj"
         v, f = load_mesh(mpath)
-        mesh, _ = canonical_object(obj, v, f, mpath, G=RX_PLUS_90)  # the npz poses the vertex-mean-centred mesh
+        mesh, _ = canonical_object(object_id("hodome", obj), v, f, mpath, G=RX_PLUS_90)  # the npz poses the vertex-mean-centred mesh
         src_files, floor, model = [hpath, opath], "source", "smplx"
     if np.abs(np.linalg.det(orot) - 1).max() > 1e-3:
         raise InputError(item.path, "object_R", "not a rotation (det != 1)")
@@ -210,16 +211,16 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
     for k, (s0, s1) in enumerate(segs):
         secs = np.asarray(frames[s0:s1], dtype=np.float64) / SOURCE_FPS
         p30, t30, r30, o30 = _resample(secs, pose[s0:s1], trans[s0:s1], orot[s0:s1], otrans[s0:s1])
-        sid = f"hodome:{seq_name}" if len(segs) == 1 else f"hodome:{seq_name}:seg{k}"
+        sid = f"hodome:{layout}:{seq_name}" + ("" if len(segs) == 1 else f":seg{k}")
         meta = SequenceMeta(dataset="hodome", source_file=str(item.path), source_sha256=sha,
-                            subject=seq_name.split("_")[0], gender="neutral", object_id=obj, fps=TARGET_FPS,
+                            subject=seq_name.split("_")[0], gender="neutral", object_id=mesh.object_id, fps=TARGET_FPS,
                             extra={"layout": layout, "source_fps": SOURCE_FPS, "resampled": "slerp/lerp 60->30",
                                    "start_frame": int(frames[s0]), "up_axis_assumed": "+y"})  # fmt: skip
         seqs.append(smpl_sequence(sequence_id=sid, meta=meta, model_type=model, pose=p30, trans=t30, betas=betas,
                                   rest=rest, skeleton_kind=kind, G=RX_PLUS_90, mesh=mesh, obj_pos=o30, obj_rot=r30,
                                   options=options, floor=floor, gender="neutral",
                                   flat_hand_mean=(model == "smplx")))  # fmt: skip
-    return Converted(sequences=seqs, objects={obj: mesh}, notes=notes)
+    return Converted(sequences=seqs, objects={mesh.object_id: mesh}, notes=notes)
 
 
 register(Converter("hodome", discover, convert, help="HODome/NeuralDome legacy per-frame JSON or ground npz"))

@@ -30,6 +30,7 @@ from .common import (
     check_gender,
     load_mesh,
     load_npz,
+    object_id,
     register,
     require,
     sha256_files,
@@ -111,7 +112,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
     if not mpath.is_file():
         raise InputError(opath, "name", f"unknown object {obj!r}: {mpath} not found")
     v, f = load_mesh(mpath)
-    mesh, c = canonical_object(obj, v, f, mpath, G=RX_PLUS_90)
+    mesh, c = canonical_object(object_id(f"interact_{ds}", obj), v, f, mpath, G=RX_PLUS_90)
     rot = R.axis_angle_to_matrix(angles)
     pos = otrans + np.einsum("tij,j->ti", rot, c)  # exact re-centring (c ~ 0 for InterAct meshes)
 
@@ -128,13 +129,13 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         pose = p52
     rest, kind = rest_joints(model, gender, betas, options.body_models_dir, flat_hand_mean=True)
     meta = SequenceMeta(dataset=f"interact_{ds}", source_file=str(hpath), source_sha256=sha256_files([hpath, opath]),
-                        subject=seq_dir.name.split("_")[0], gender=gender, object_id=obj, fps=30.0,
+                        subject=seq_dir.name.split("_")[0], gender=gender, object_id=mesh.object_id, fps=30.0,
                         text=_first_line(seq_dir / "text.txt"), action=_first_line(seq_dir / "action.txt"),
                         split=item.info.get("split"), extra={"source_variant": item.info.get("variant", "")})
     seq = smpl_sequence(sequence_id=f"interact:{ds}:{seq_dir.name}", meta=meta, model_type=model, pose=pose,
                         trans=trans, betas=betas, rest=rest, skeleton_kind=kind, G=RX_PLUS_90, mesh=mesh,
                         obj_pos=pos, obj_rot=rot, options=options, floor="source", gender=gender)  # fmt: skip
-    return Converted(sequences=[seq], objects={obj: mesh}, notes=notes)
+    return Converted(sequences=[seq], objects={mesh.object_id: mesh}, notes=notes)
 
 
 register(Converter("interact", discover, convert, help="InterAct unified human.npz/object.npz sequences"))

@@ -36,6 +36,7 @@ from .common import (
     as_array,
     canonical_object,
     load_mesh,
+    object_id,
     register,
     sha256_file,
 )
@@ -274,8 +275,8 @@ def convert_tensor(
     obj_pos, obj_quat = t.obj_pos, t.obj_quat
     if mesh_path is not None:
         v, f = load_mesh(mesh_path)
-        mesh, c = canonical_object(name, v, f, mesh_path)
-        objects[name] = mesh
+        mesh, c = canonical_object(object_id("intermimic", name), v, f, mesh_path)
+        objects[mesh.object_id] = mesh
         obj_pos = obj_pos + R.quat_rotate(obj_quat, np.broadcast_to(c, obj_pos.shape))
 
     body_quat, root_quat = t.body_quat, t.root_quat
@@ -288,7 +289,7 @@ def convert_tensor(
     subject = path.stem.split("_")[0]
     meta = SequenceMeta(
         dataset="intermimic", source_file=str(path), source_sha256=source_sha256, subject=subject,
-        gender="neutral", object_id=name, fps=30.0,
+        gender="neutral", object_id=object_id("intermimic", name), fps=30.0,
         split="test" if subject in OMOMO_TEST_SUBJECTS else "train", extra=extra,
     )  # fmt: skip
     contact = ContactTrack(body=contact_h, object=t.contact_obj, attrs={"source": "intermimic .pt labels"})

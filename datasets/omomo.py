@@ -31,6 +31,7 @@ from .common import (
     check_gender,
     load_json,
     load_mesh,
+    object_id,
     register,
     require,
     sha256_file,
@@ -117,8 +118,8 @@ def _object(seq: dict, path: Path, where: str, name: str, root: Path, T: int, no
     else:
         v, f = load_mesh(cap / f"{name}_cleaned_simplified.obj")
         rule = "single part"
-    object_id = name if abs(s - 1.0) < 1e-6 else f"{name}@scale{s:.6g}"
-    mesh, c = canonical_object(object_id, v, f, cap, scale=s)
+    oid = object_id("omomo", name if abs(s - 1.0) < 1e-6 else f"{name}@scale{s:.6g}")
+    mesh, c = canonical_object(oid, v, f, cap, scale=s)
     mesh.attrs["two_part_rule"] = rule
     pos = np.einsum("tij,j->ti", rot, c) + trans  # world centroid: p = R (s c_raw) + t
     return mesh, pos, rot

@@ -48,7 +48,7 @@ def test_real_sequence_is_upright_on_the_floor_and_complete(real):
     lowest = bp[:, FEET, 2].min(axis=1)
     assert (np.abs(lowest) < 0.05).mean() > 0.75  # lowest foot within 5 cm of z = 0 on most frames
     assert np.linalg.norm(seq.object.pos - bp[:, 0], axis=1).max() < 1.5  # backpack stays with the person
-    assert seq.meta.gender == "male" and seq.meta.object_id == "backpack" and seq.meta.action == "back"
+    assert seq.meta.gender == "male" and seq.meta.object_id == "behave:backpack" and seq.meta.action == "back"
     assert seq.meta.extra["skeleton_kind"] == "mean_shape" and seq.meta.split == "train"
     np.testing.assert_allclose(seq.human.smpl_pose.shape, (1408, 52, 3))
     np.testing.assert_allclose(seq.human.betas[:3], [0.4681, 0.5981, 0.1501], atol=1e-4)
@@ -66,7 +66,7 @@ def test_real_object_vertices_identical_before_and_after(real):
     cam = np.einsum("tij,vj->tvi", rot, v - v.mean(axis=0)) + o["trans"][:, None]  # BEHAVE's own formula
     G = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # y-down camera -> z-up
     before = cam @ G.T + np.array([0.0, 0.0, seq.meta.extra["floor_shift_m"]])
-    after = posed_vertices(conv.objects["backpack"], seq.object.pos.astype(np.float64),
+    after = posed_vertices(conv.objects["behave:backpack"], seq.object.pos.astype(np.float64),
                            seq.object.quat.astype(np.float64))  # fmt: skip
     assert np.abs(before - after).max() < 1e-5
 

@@ -23,7 +23,7 @@ def test_convert_intermimic_real_files(tmp_path):
     with open_reference(out) as ref:
         assert sorted(ref.sequence_ids) == ["intermimic:OMOMO_new:sub2_largetable_000",
                                             "intermimic:OMOMO_new:sub2_woodchair_010"]
-        assert set(ref.objects) == {"largetable", "woodchair"}
+        assert set(ref.objects) == {"intermimic:largetable", "intermimic:woodchair"}
         seq = ref.read_sequence("intermimic:OMOMO_new:sub2_largetable_000")
         np.testing.assert_allclose(seq.human.root_pos[0, :2], 0, atol=1e-5)
     from interprior.reference.validate import validate_file

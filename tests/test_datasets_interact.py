@@ -29,7 +29,7 @@ def test_recovers_ground_truth(tmp_path, dataset, joints):
         body_pos, body_quat = gt.bodies()
         assert np.abs(seq.human.body_pos - body_pos).max() < 1e-5  # y-up -> z-up, floor kept at 0
         assert np.max(R.quat_angle_between(seq.human.body_quat.astype(np.float64), body_quat)) < 1e-5
-        world = posed_vertices(conv.objects["boxmedium"], seq.object.pos.astype(np.float64),
+        world = posed_vertices(conv.objects[f"interact_{dataset}:boxmedium"], seq.object.pos.astype(np.float64),
                                seq.object.quat.astype(np.float64))  # fmt: skip
         assert np.abs(world - gt.world_vertices()).max() < 1e-5
         assert seq.human.smpl_pose.shape == (40, joints, 3)

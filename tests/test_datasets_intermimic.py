@@ -128,7 +128,7 @@ def test_object_vertices_identical_before_and_after():
     p = fixture_path(*NEW)
     conv = _convert(NEW)
     seq = conv.sequences[0]
-    mesh = conv.objects["largetable"]
+    mesh = conv.objects["intermimic:largetable"]
     from interprior.datasets.common import load_mesh
 
     v, _ = load_mesh(p.parents[1] / "assets" / "objects" / "largetable" / "largetable.obj")
