@@ -7,7 +7,7 @@ the number of environments actually run and returns the **resolved** config that
 
 * Table B's minibatch of 16,384 samples assumes thousands of environments (InterMimic: 4,096 x horizon 32 =
   131,072 samples = 8 minibatches).  With fewer environments the rollout batch ``num_envs * horizon`` shrinks, so
-  the minibatch becomes ``min(16384, batch)`` and the number of minibatches ``batch // minibatch`` (>= 1); every
+  the number of minibatches becomes ``ceil(batch / 16384)`` (>= 1) and the minibatch ``batch // that``; every
   other Table B value (gamma, lambda, lr, loss weights, horizon, episode length) is kept.
 
 Overrides come from a JSON file (``--config FILE``, nested dicts mirroring the dataclasses) or
@@ -88,7 +88,7 @@ class ExpertConfig:
             raise InputError("config", "num_envs/ppo.horizon", "must be >= 1")
         batch = cfg.num_envs * cfg.ppo.horizon
         mb = max(1, min(int(self.ppo.minibatch_size), batch))
-        cfg.ppo.num_mini_batches = max(1, batch // mb)
+        cfg.ppo.num_mini_batches = max(1, math.ceil(batch / mb))
         cfg.ppo.minibatch_size = batch // cfg.ppo.num_mini_batches
         return cfg
 
