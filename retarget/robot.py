@@ -44,7 +44,7 @@ class RobotModel:
     col_local: torch.Tensor  # (P,3) m
     sole_body: torch.Tensor  # (F,)
     sole_local: torch.Tensor  # (F,S,3) m
-    self_pairs: tuple[torch.Tensor, ...]
+    self_pairs: tuple[torch.Tensor, ...]  # (sphere body (Q,), centre (Q,3) m, radius (Q,) m, pair a (M,), pair b (M,))
     rest_keypoints: np.ndarray  # (K,3) m, world, at the zero pose standing on the floor
 
     @property
@@ -113,7 +113,7 @@ def load_robot(name: str = "g1", surface_spacing: float = 0.06) -> RobotModel:
             qb.append(np.tile(ib, len(ia)))
     qa, qb = np.concatenate(qa), np.concatenate(qb)
     t = torch.from_numpy
-    self_pairs = (t(sph_body[qa]), t(sph_c[qa]), t(sph_r[qa]), t(sph_body[qb]), t(sph_c[qb]), t(sph_r[qb]))
+    self_pairs = (t(sph_body), t(sph_c), t(sph_r), t(qa), t(qb))
     x0 = torch.zeros(1, tree.num_vars, dtype=torch.float64)
     fk = K.forward(tree, x0, torch.eye(3, dtype=torch.float64)[None])
     ns = sole_local.shape[1]

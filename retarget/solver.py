@@ -38,12 +38,12 @@ SdfFn = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]
 
 @dataclass
 class SolverConfig:
-    iterations: int = 12
-    warmup_iterations: int = 4  # keypoints only, before the stance anchors are frozen
+    iterations: int = 10
+    warmup_iterations: int = 3  # keypoints only, before the stance anchors are frozen
     w_keypoint: float = 1.0
-    w_stance: float = 6.0
+    w_stance: float = 25.0
     w_floor: float = 20.0
-    w_hand: float = 6.0
+    w_hand: float = 4.0
     w_object: float = 20.0
     object_margin: float = 0.003  # m, clearance kept from the object surface
     w_self: float = 10.0
@@ -68,8 +68,8 @@ class Problem:
     stance-run mean (a planted foot may creep exactly as much as the source's does, under 1 cm/frame), ``sole_body (F,)``, ``sole_local (F,S,3)`` m;
     ``hand_kp (H,)`` keypoint index of each hand, ``hand_contact (T,H)`` bool, ``hand_target (T,H,3)`` m world;
     ``col_body (P,)``, ``col_local (P,3)`` m: collision points; ``obj_pos (T,3)``, ``obj_rot (T,3,3)``, ``sdf``:
-    object pose and SDF (None: no object terms); ``self_pairs``: ``(a_body, a_local, a_r, b_body, b_local, b_r)``
-    tensors over Q sphere pairs; ``x0 (T, 6+D)`` optional warm start.
+    object pose and SDF (None: no object terms); ``self_pairs``: sphere proxies ``(body (Q,), centre (Q,3) m, radius (Q,) m)``
+    and the pairs to keep apart ``(a (M,), b (M,))`` as sphere indices; ``x0 (T, 6+D)`` optional warm start.
     """
 
     kp_body: torch.Tensor
@@ -171,8 +171,13 @@ class _Normal:
         self.cost += float((r * r).sum())
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Inner product without BLAS (``np.vdot`` measured 2.5 ms here: BLAS threads on a loaded 2-core box)."""
+    return float(np.einsum("ij,ij->", a, b))
+
+
 def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol: float = 1e-3,
-               max_iter: int = 60) -> tuple[np.ndarray, int]:
+               max_iter: int = 30) -> tuple[np.ndarray, int]:
     """Solve ``(blockdiag(H) + S) d = -g`` (S: per-variable first/second-difference smoothness, which couples
     frames t and t +- 1, 2) by conjugate gradients preconditioned with the exact per-frame blocks
     ``H_t + diag(S)_t`` (inverted once, batched).  Numpy: its batched small matmuls measured 5x faster than
@@ -192,18 +197,18 @@ def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol
     r = b - matvec(x)
     z = precond(r)
     p = z.copy()
-    rz = float(np.vdot(r, z))
-    bn = float(np.vdot(b, b)) ** 0.5 + 1e-30
+    rz = _dot(r, z)
+    bn = _dot(b, b) ** 0.5 + 1e-30
     it = 0
     for it in range(1, max_iter + 1):
-        if float(np.vdot(r, r)) ** 0.5 <= tol * bn:
+        if _dot(r, r) ** 0.5 <= tol * bn:
             break
         Ap = matvec(p)
-        alpha = rz / float(np.vdot(p, Ap))
+        alpha = rz / _dot(p, Ap)
         x += alpha * p
         r -= alpha * Ap
         z = precond(r)
-        rz_new = float(np.vdot(r, z))
+        rz_new = _dot(r, z)
         p = z + (rz_new / rz) * p
         rz = rz_new
     return x, it
@@ -269,9 +274,10 @@ def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torc
             for f in range(nf):
                 ww = cfg.w_stance * (run[f] >= 0).to(torch.float64)[:, None, None]
                 ne.add(((ps[:, f] - anchors[f]) * ww).reshape(T, -1), (Js[:, f] * ww[..., None]).reshape(T, -1, n))
+        full = _it >= cfg.warmup_iterations  # warm-up: keypoints, hands and priors only
         # floor: every collision point above z = 0 (sparse active set)
-        pc = K.points_world(fk, prob.col_body, prob.col_local)
-        tt, pp = torch.nonzero(pc[..., 2] < 0.0, as_tuple=True)
+        pc = K.points_world(fk, prob.col_body, prob.col_local) if full else None
+        tt, pp = torch.nonzero(pc[..., 2] < 0.0, as_tuple=True) if full else (torch.zeros(0, dtype=torch.int64),) * 2
         if len(tt):
             J = K.point_jacobian_rows(tree, K.take_frames(fk, tt), prob.col_body[pp], pc[tt, pp])
             ne.add_rows(tt, cfg.w_floor * pc[tt, pp, 2], cfg.w_floor * J[:, 2])
@@ -281,7 +287,7 @@ def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torc
             ww = cfg.w_hand * prob.hand_contact.to(torch.float64)[..., None]
             ne.add(((ph - prob.hand_target) * ww).reshape(T, -1), (Jk[:, prob.hand_kp] * ww[..., None]).reshape(T, -1, n))
         # object non-penetration through the SDF (sparse active set)
-        if prob.sdf is not None:
+        if prob.sdf is not None and full:
             local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot  # object frame, row vectors
             near = torch.nonzero((local * local).sum(-1) < prob.obj_radius**2, as_tuple=True)
             sd_near, grad_near = prob.sdf(local[near], near[0])
@@ -296,12 +302,14 @@ def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torc
                 ne.add_rows(tt, cfg.w_object * (sd[tt, pp] - cfg.object_margin),
                             cfg.w_object * torch.einsum("mi,min->mn", nw, J))
         # self-collision sphere pairs (sparse active set)
-        if prob.self_pairs is not None:
-            ab, al, ar, bb, bl, br = prob.self_pairs
-            pa, pb = K.points_world(fk, ab, al), K.points_world(fk, bb, bl)
+        if prob.self_pairs is not None and full:
+            sb, sl, sr, ia, ib = prob.self_pairs
+            sw = K.points_world(fk, sb, sl)
+            pa, pb = sw[:, ia], sw[:, ib]
+            ab, bb = sb[ia], sb[ib]
             dv = pa - pb
             dist = (dv * dv).sum(-1).sqrt().clamp(min=1e-9)
-            gap = dist - ar - br
+            gap = dist - sr[ia] - sr[ib]
             tt, qq = torch.nonzero(gap < cfg.self_margin, as_tuple=True)
             if len(tt):
                 rows = K.take_frames(fk, tt)
