@@ -54,7 +54,7 @@ def load_fixture(rel: str):
     obj = p.stem.split("_")[-2]
     conv = convert_tensor(load_tensor(p), p, ConvertOptions(), FIX / "assets" / "objects" / obj / f"{obj}.obj",
                           sequence_id=rel)
-    return conv.sequences[0], conv.objects[obj]
+    return conv.sequences[0], conv.objects[conv.sequences[0].meta.object_id]
 
 
 def tile(seq: S.Sequence, frames: int) -> S.Sequence:

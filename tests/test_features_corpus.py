@@ -133,3 +133,42 @@ def test_procedural_lift_events(tmp_path, shared_fixtures):
     # frames at each step change)
     assert ct.ground[walking][:, feet].max(axis=1).mean() >= 0.7
     assert ct.ground[walking][:, feet].min(axis=1).max() == 0  # and never both: it walks
+
+
+def test_cli(tmp_path):
+    from typer.testing import CliRunner
+
+    from interprior.cli import app
+
+    path = tmp_path / "c.h5"
+    write_corpus(path, demo_corpus(2))
+    r = CliRunner().invoke(app, ["features", str(path)], env={"COLUMNS": "160"})
+    assert r.exit_code == 0, r.output
+    assert "done" in r.output
+    report = json.loads(path.with_name(path.name + ".features-report.json").read_text())
+    assert report["counts"] == {"done": 2, "skipped": 0, "failed": 0}
+    with open_reference(path) as rf:
+        for sid in rf.sequence_ids:
+            ct = rf.read_sequence(sid).contact
+            assert ct.attrs["body_surface"] == "collision_primitives" and ct.signed_distance.shape[1] == 52
+    again = CliRunner().invoke(app, ["features", str(path)], env={"COLUMNS": "160"})
+    assert again.exit_code == 0
+    assert json.loads(path.with_name(path.name + ".features-report.json").read_text())["counts"]["skipped"] == 2
+    bad = CliRunner().invoke(app, ["features", str(path), "--backend", "grid", "--force"], env={"COLUMNS": "160"})
+    assert bad.exit_code == 1 and "no SDF grid" in bad.output  # failures are reported, exit status 1
+
+
+@pytest.mark.slow
+def test_process_pool_gives_the_same_result(tmp_path):
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    for p in (a, b):
+        write_corpus(p, demo_corpus(3))
+    surfaces = _spheres()
+    assert FC.compute_corpus_features(a, surfaces=surfaces, progress=False).ok
+    rep = FC.compute_corpus_features(b, surfaces=surfaces, jobs=2, progress=False)
+    assert rep.ok and len(rep.done) == 3
+    with open_reference(a) as ra, open_reference(b) as rb:
+        for sid in ra.sequence_ids:
+            x, y = ra.read_sequence(sid).contact, rb.read_sequence(sid).contact
+            np.testing.assert_array_equal(x.signed_distance, y.signed_distance)
+            np.testing.assert_array_equal(x.object, y.object)

@@ -27,7 +27,7 @@ def _load(fixtures, rel):
     obj = p.stem.split("_")[-2]
     conv = convert_tensor(load_tensor(p), p, ConvertOptions(),
                           fixtures / "intermimic" / "assets" / "objects" / obj / f"{obj}.obj", sequence_id=rel)
-    return conv.sequences[0], conv.objects[obj]
+    return conv.sequences[0], conv.objects[conv.sequences[0].meta.object_id]
 
 
 @pytest.fixture(scope="module")
