@@ -30,6 +30,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -39,6 +40,8 @@ from interprior.errors import InputError
 MANIFEST_VERSION = 1
 EXECUTORS = ("local", "ray")
 _MANIFEST_EVERY_S = 0.5
+#: Modules the forkserver imports once, so each pool worker starts without re-importing them.
+_PRELOAD = ("numpy", "h5py", "interprior.reference.io", "interprior.datasets.cli", "interprior.datasets.assemble")
 
 
 @dataclass
@@ -200,22 +203,34 @@ def _iter_local(pending: list[Task], parts: Path, jobs: int) -> Iterator[TaskOut
             yield execute_task(task, str(parts))
         return
     method = "forkserver" if sys.platform.startswith("linux") else "spawn"
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context(method)) as pool:
-        futures = {}
-        queue = list(pending)
-        while queue or futures:
-            while queue and len(futures) < 2 * jobs:  # bounded in-flight queue: memory stays flat
-                task = queue.pop(0)
-                futures[pool.submit(execute_task, task, str(parts))] = task
-            done, _ = wait(futures, return_when=FIRST_COMPLETED)
-            for fut in done:
-                task = futures.pop(fut)
-                try:
-                    yield fut.result()
-                except Exception as exc:  # noqa: BLE001 - a worker died (OOM, segfault)
-                    yield TaskOutcome(key=task.key, status="failed", source=task.source,
-                                      error={"file": task.source, "field": None,
-                                             "reason": f"worker died: {type(exc).__name__}: {exc}"})
+    ctx = multiprocessing.get_context(method)
+    if method == "forkserver":  # workers fork from a server that already imported the heavy modules
+        ctx.set_forkserver_preload(list(_PRELOAD))
+    queue = list(pending)
+    while queue:  # a pool whose worker died (OOM kill, segfault) is replaced; its in-flight tasks are failed
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futures: dict = {}
+            broken = False
+            while (queue or futures) and not broken:
+                while queue and len(futures) < 2 * jobs:  # bounded in-flight queue: memory stays flat
+                    task = queue.pop(0)
+                    futures[pool.submit(execute_task, task, str(parts))] = task
+                done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    task = futures.pop(fut)
+                    try:
+                        yield fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        yield _died(task)
+            for task in futures.values():
+                yield _died(task)
+
+
+def _died(task: Task) -> TaskOutcome:
+    return TaskOutcome(key=task.key, status="failed", source=task.source,
+                       error={"file": task.source, "field": None,
+                              "reason": "worker process died (killed or crashed) while this task was in flight"})
 
 
 def _iter_ray(pending: list[Task], parts: Path, jobs: int) -> Iterator[TaskOutcome]:

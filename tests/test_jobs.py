@@ -52,6 +52,18 @@ def test_failures_are_isolated_reported_and_retried(tmp_path):
         assert ref.read_sequence("toy:seq00").num_frames == 20
 
 
+def test_a_dying_worker_does_not_stop_the_pool(tmp_path):
+    tasks = _tasks(6)
+    tasks[2] = Task(key="seq02", fn=toy_shard, args=("seq02", 20, 0.0, "die"), source="/data/seq02.npz")
+    report = run_job(tasks, tmp_path / "d.h5", jobs=2, progress=False)
+    failed = {o.key for o in report.failed}
+    # the tasks in flight with it fail too (at most 2 x jobs); the pool is replaced and the queue goes on
+    assert "seq02" in failed and len(failed) <= 4 and report.counts()["done"] == 6 - len(failed) >= 2
+    assert all("worker process died" in o.error["reason"] for o in report.failed)
+    report = run_job(_tasks(6), tmp_path / "d.h5", progress=False)  # the rerun finishes the rest
+    assert report.ok and report.counts()["done"] == len(failed)
+
+
 def test_process_pool_gives_the_same_corpus(tmp_path):
     a, b = tmp_path / "a.h5", tmp_path / "b.h5"
     run_job(_tasks(4), a, progress=False)
