@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -24,7 +25,7 @@ from interprior.reference.schema import Sequence, SequenceMeta, human_from_poses
 from interprior.retarget import kinematics as K
 from interprior.retarget import solver as SV
 from interprior.retarget import targets as TG
-from interprior.retarget.robot import RobotModel, load_robot, object_sdf_grid
+from interprior.retarget.robot import RobotModel, load_grid, load_robot, object_sdf_grid, save_grid
 from interprior.retarget.scaling import ScalingConfig
 
 RETARGET_VERSION = 1
@@ -37,7 +38,7 @@ class RetargetConfig:
     scaling: ScalingConfig = field(default_factory=ScalingConfig)
     targets: TG.TargetConfig = field(default_factory=TG.TargetConfig)
     solver: SV.SolverConfig = field(default_factory=SV.SolverConfig)
-    sdf_spacing: float = 0.01  # m, object SDF grid when the asset has none
+    sdf_resolution: int = 64  # object SDF grid samples along the longest axis when the asset has none
     batch_frames: int = 3000  # sequences are solved together up to this many frames
     contacts: bool = True  # recompute contact/* on the robot
     metrics: bool = True
@@ -157,7 +158,7 @@ def retarget_sequences(
     for s in seqs:
         oid = s.meta.object_id
         if oid in meshes and oid not in grids:
-            grids[oid] = object_sdf_grid(meshes[oid], cfg.sdf_spacing)
+            grids[oid] = object_sdf_grid(meshes[oid], cfg.sdf_resolution)
     t_grid = time.process_time() - t0
     probs, xs = [], []
     t0 = time.process_time()
@@ -192,3 +193,117 @@ def retarget_sequences(
         out.append(Retargeted(seq, m, share * t_solve))
     del t_grid
     return out
+
+
+# ------------------------------------------------------------------------------------------------ files
+def _batches(ref, ids: list[str], batch_frames: int) -> list[list[str]]:
+    """Consecutive groups of sequence ids of at most ``batch_frames`` frames (a longer sequence is alone)."""
+    out: list[list[str]] = []
+    cur: list[str] = []
+    n = 0
+    for sid in ids:
+        f = ref.num_frames(sid)
+        if cur and n + f > batch_frames:
+            out.append(cur)
+            cur, n = [], 0
+        cur.append(sid)
+        n += f
+    if cur:
+        out.append(cur)
+    return out
+
+
+def retarget_batch(src: str, seq_ids: list[str], cfg_dict: dict, grid_dir: str | None = None):
+    """Task body (module level, picklable): retarget ``seq_ids`` of reference file ``src`` -> a Shard holding the
+    robot embodiment, the objects used and the robot sequences.  ``grid_dir`` holds ``<object_id>.npz`` SDF grids
+    built once per corpus by :func:`retarget_file`."""
+    from interprior.embodiments import get_embodiment
+    from interprior.errors import InputError
+    from interprior.jobs import Shard
+    from interprior.reference.io import open_reference
+    from interprior.reference.schema import Corpus
+
+    torch.set_num_threads(1)
+    cfg = RetargetConfig.from_dict(cfg_dict)
+    with open_reference(src) as ref:
+        embs = ref.embodiments
+        seqs, names, meshes = [], [], {}
+        for sid in seq_ids:
+            seq = ref.read_sequence(sid)
+            emb = embs.get(seq.meta.embodiment)
+            if emb is None:
+                raise InputError(src, f"/sequences/{sid}.embodiment", f"unknown embodiment {seq.meta.embodiment!r}")
+            if emb.kind in ("g1",):
+                raise InputError(src, f"/sequences/{sid}.embodiment", "already a robot sequence")
+            oid = seq.meta.object_id
+            if oid and oid not in meshes:
+                mesh = ref.object(oid)
+                if mesh is not None:
+                    meshes[oid] = mesh
+            seqs.append(seq)
+            names.append(list(emb.body_names))
+    grids = {}
+    for oid in meshes:
+        path = Path(grid_dir) / f"{_safe(oid)}.npz" if grid_dir else None
+        if path is not None and path.is_file():
+            grids[oid] = load_grid(path)
+    results = retarget_sequences(seqs, names, meshes, cfg, grids)
+    robot_emb = get_embodiment(cfg.robot).to_reference()
+    corpus = Corpus(embodiments={robot_emb.name: robot_emb},
+                    objects={k: v for k, v in meshes.items()},
+                    sequences={r.sequence.sequence_id: r.sequence for r in results},
+                    attrs={"fps": float(seqs[0].fps) if seqs else 30.0})  # fmt: skip
+    notes = [f"{r.sequence.sequence_id}: contact error {r.metrics.get('contact_error_m', 0):.3f} m, "
+             f"foot sliding {r.metrics.get('foot_sliding_frac', 0):.3f}" for r in results if r.metrics]
+    return Shard(corpus=corpus, notes=notes)
+
+
+def retarget_file(src: str | Path, out: str | Path, cfg: RetargetConfig | None = None, *, jobs: int = 1,
+                  executor: str = "local", report: str | Path | None = None, progress: bool = True,
+                  sequence_ids: list[str] | None = None) -> dict:
+    """Retarget every human sequence of reference file ``src`` into ``out`` (resumable, parallel; see
+    ``interprior.jobs``).  Returns the report dict (job summary, per-sequence metrics, corpus summary) and writes
+    it atomically to ``report`` (default ``<out>.retarget.json``); the resolved config is saved beside ``out``."""
+    from interprior.atomic import atomic_write_text
+    from interprior.jobs import Task, parts_dir, run_job
+    from interprior.reference.io import open_reference
+    from interprior.retarget.metrics import summarize
+
+    cfg = cfg or RetargetConfig()
+    src, out = Path(src), Path(out)
+    grid_dir = parts_dir(out) / "sdf"
+    with open_reference(src) as ref:
+        ids = sequence_ids or list(ref.sequence_ids)
+        groups = _batches(ref, ids, cfg.batch_frames)
+        frames = {g[0]: sum(ref.num_frames(s) for s in g) for g in groups}
+        for oid in sorted({ref.meta(s).object_id for s in ids} - {""}):  # once per object, reused by every task
+            path = grid_dir / f"{_safe(oid)}.npz"
+            mesh = ref.object(oid)
+            if mesh is not None and not path.is_file():
+                save_grid(path, object_sdf_grid(mesh, cfg.sdf_resolution))
+    tasks = [Task(key="+".join(g) if len(g) < 4 else f"{g[0]}+{len(g) - 1}more:{hash_ids(g)}", fn=retarget_batch,
+                  args=(str(src), g, cfg.to_dict(), str(grid_dir)), source=str(src), frames_hint=frames[g[0]])
+             for g in groups]  # fmt: skip
+    job = run_job(tasks, out, jobs=jobs, executor=executor, progress=progress, description=f"retarget {cfg.robot}",
+                  config={"src": str(src), "retarget": cfg.to_dict()})  # fmt: skip
+    per_seq: dict[str, dict] = {}
+    if out.exists():
+        with open_reference(out) as ref:
+            for sid in ref.sequence_ids:
+                m = (ref.meta(sid).extra or {}).get("retarget_metrics")
+                if m:
+                    per_seq[sid] = json.loads(m)
+    rep = {"job": job.to_dict(), "config": cfg.to_dict(), "summary": summarize(per_seq), "sequences": per_seq}
+    atomic_write_text(Path(report) if report else out.with_name(out.name + ".retarget.json"),
+                      json.dumps(rep, indent=1, default=float))  # fmt: skip
+    return rep
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
+def hash_ids(ids: list[str]) -> str:
+    import hashlib
+
+    return hashlib.sha1("\n".join(ids).encode()).hexdigest()[:10]

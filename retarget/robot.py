@@ -125,25 +125,42 @@ def load_robot(name: str = "g1", surface_spacing: float = 0.06) -> RobotModel:
 
 
 # ------------------------------------------------------------------------------------------ object distances
-def object_sdf_grid(mesh, spacing: float = 0.01, pad: float = 0.05):
+def object_sdf_grid(mesh, resolution: int = 64):
     """An ``SdfGrid`` (object frame) for ``mesh`` (:class:`~interprior.reference.schema.ObjectMesh`): the one
-    stored with the asset (``extra["sdf/values"]``, ``"sdf/origin"``, ``"sdf/spacing"``) when present, else sampled
-    once from the exact libigl mesh distance (``interprior.features.distances.MeshBackend``) on a padded grid."""
+    stored with the asset (``extra["sdf/values"]``, ``"sdf/origin"``, ``"sdf/spacing"``) when present, else built
+    by the asset pipeline's narrow-band builder (``interprior.assets_pipeline.sdf_grid.build_sdf_grid``) at
+    ``resolution`` samples along the longest axis (64: ~1.3 cm voxels for a 0.6 m table; enough for a 1 cm
+    penetration tolerance, and a few seconds per object once per corpus)."""
     from interprior.geometry.sdf import SdfGrid
 
     ex = getattr(mesh, "extra", {}) or {}
     if {"sdf/values", "sdf/origin", "sdf/spacing"} <= set(ex):
         return SdfGrid(np.asarray(ex["sdf/origin"], np.float32), np.asarray(ex["sdf/spacing"], np.float32),
                        np.asarray(ex["sdf/values"], np.float16))  # fmt: skip
-    from interprior.features.distances import MeshBackend
+    import trimesh
 
-    v = np.asarray(mesh.vertices, np.float64)
-    lo, hi = v.min(0) - pad, v.max(0) + pad
-    dims = np.maximum(np.ceil((hi - lo) / spacing).astype(int) + 1, 2)
-    axes = [lo[i] + spacing * np.arange(dims[i]) for i in range(3)]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    sd, _ = MeshBackend(v, np.asarray(mesh.faces))(grid)
-    return SdfGrid(lo.astype(np.float32), np.full(3, spacing, np.float32), sd.reshape(tuple(dims)).astype(np.float16))
+    from interprior.assets_pipeline.sdf_grid import SdfConfig, build_sdf_grid
+
+    tm = trimesh.Trimesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces), process=False)
+    grid, _info = build_sdf_grid(tm, SdfConfig(resolution=resolution, thin_fraction=0.0))
+    return grid
+
+
+def save_grid(path, grid) -> None:
+    """Write an SdfGrid to ``path`` (.npz) atomically."""
+    from interprior.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, origin=np.asarray(grid.origin), spacing=np.asarray(grid.spacing), values=np.asarray(grid.values))
+
+
+def load_grid(path):
+    """Read an SdfGrid written by :func:`save_grid`."""
+    from interprior.geometry.sdf import SdfGrid
+
+    with np.load(path) as z:
+        return SdfGrid(z["origin"], z["spacing"], z["values"])
 
 
 def sdf_function(grid):
