@@ -73,9 +73,12 @@ def smpl_sequence(
         Gh, dh = heading_transform(bodies.body_quat[0, 0], bodies.body_pos[0, 0] + d2)
         G2, d2 = Gh, Gh @ d2 + dh
         extra["heading_canonicalized"] = 1
-    body_pos, body_quat = rigid_transform(G2, d2, bodies.body_pos, bodies.body_quat)
-    pos_o, quat_o = rigid_transform(G2, d2, pos_o, quat_o)
-    pose_f, trans_f = transform_params(pose_w, trans_w, j0, G2, d2)
+    if np.array_equal(G2, np.eye(3)) and not np.any(d2):  # nothing to move (floor already at 0)
+        body_pos, body_quat, pose_f, trans_f = bodies.body_pos, bodies.body_quat, pose_w, trans_w
+    else:
+        body_pos, body_quat = rigid_transform(G2, d2, bodies.body_pos, bodies.body_quat)
+        pos_o, quat_o = rigid_transform(G2, d2, pos_o, quat_o)
+        pose_f, trans_f = transform_params(pose_w, trans_w, j0, G2, d2)
     extra["skeleton_kind"] = skeleton_kind
     extra["smpl_model"] = model_type
     meta.extra = extra
