@@ -53,30 +53,28 @@ class HullQuality:
         return asdict(self)
 
 
-def _coacd_worker(vertices: np.ndarray, faces: np.ndarray, kwargs: dict) -> list[np.ndarray]:
-    import coacd
-
-    coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(vertices, faces), **kwargs)
-    return [np.asarray(v, np.float64) for v, _ in parts]
-
-
 def _coacd(mesh, cfg: DecomposeConfig, threshold: float):
-    """CoACD in a spawned child process: CoACD aborts the whole process on some inputs (seen on a
-    Minkowski-shrunk mesh), which must become an error here, not a crash (~0.5 s overhead)."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-    from concurrent.futures.process import BrokenProcessPool
+    """CoACD in a child process (``_coacd_worker``): CoACD aborts the whole process on some inputs (seen on a
+    Minkowski-shrunk mesh), which must become an error here, not a crash (~0.3 s overhead)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
 
     kwargs = dict(threshold=threshold, max_convex_hull=cfg.max_hulls, preprocess_resolution=cfg.preprocess_resolution,
                   decimate=cfg.decimate, max_ch_vertex=cfg.max_hull_vertices, seed=cfg.seed)
-    v = np.ascontiguousarray(mesh.vertices, np.float64)
-    f = np.ascontiguousarray(mesh.faces, np.int32)
-    try:
-        with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as ex:
-            return ex.submit(_coacd_worker, v, f, kwargs).result()
-    except BrokenProcessPool as exc:
-        raise RuntimeError("CoACD crashed (native abort) on this mesh") from exc
+    with tempfile.TemporaryDirectory(prefix="coacd_") as td:
+        src, dst = Path(td) / "in.npz", Path(td) / "out.npz"
+        np.savez(src, vertices=np.ascontiguousarray(mesh.vertices, np.float64),
+                 faces=np.ascontiguousarray(mesh.faces, np.int32), kwargs=json.dumps(kwargs))
+        r = subprocess.run([sys.executable, "-m", "interprior.assets_pipeline._coacd_worker", str(src), str(dst)],
+                           capture_output=True, text=True)
+        if r.returncode != 0 or not dst.is_file():
+            tail = (r.stderr or "").strip().splitlines()[-1:] or [f"exit code {r.returncode}"]
+            raise RuntimeError(f"CoACD crashed: {tail[0]}")
+        with np.load(dst) as z:
+            return [z[f"hull_{i}"] for i in range(int(z["count"]))]
 
 
 def _vhacd(mesh, cfg: DecomposeConfig):

@@ -29,6 +29,7 @@ STAGES: list[str] = [
     "interprior.datasets.demo:stage_convert",  # the clip in the InterAct npz layout -> interprior convert
     "interprior.sim.demo:stage_sim_playback",  # kinematic playback in MuJoCo with its tracking reward
     "interprior.features.demo:stage_features",  # interprior features -> contact/* + demo_out/features.png
+    "interprior.assets_pipeline.demo:stage_assets",  # repair, hulls, SDF, MJCF/URDF/USD of the demo object
 ]
 
 
