@@ -38,14 +38,18 @@ from interprior.body_models.kinematics import forward_kinematics  # noqa: E402
 RESULTS = Path(__file__).resolve().parent / "results" / "body_models.json"
 
 
-def _best(fn, repeats: int) -> float:
+def _best(fn, repeats: int) -> tuple[float, float]:
+    """Best wall time and best process CPU time (s) over ``repeats`` runs after a warm-up.
+
+    The CPU time is what one dedicated core would take; on a shared machine it is the fairer single-core figure.
+    """
     fn()  # warm-up (numba compile, caches)
-    best = float("inf")
+    best, best_cpu = float("inf"), float("inf")
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
-    return best
+        best, best_cpu = min(best, time.perf_counter() - t), min(best_cpu, time.process_time() - c)
+    return best, best_cpu
 
 
 def bench_joints(frames: int, repeats: int) -> list[dict]:
@@ -67,8 +71,9 @@ def bench_joints(frames: int, repeats: int) -> list[dict]:
          lambda: smpl_to_humanoid_bodies(pose, trans, rest_joints=rest, model_type="smplh")),
     ):
         n = frames // 4 if "numpy" in label else frames
-        dt = _best(fn, repeats)
-        rows.append({"name": label, "frames": n, "seconds": dt, "frames_per_s": n / dt, "target": 1e6})
+        dt, cpu = _best(fn, repeats)
+        rows.append({"name": label, "frames": n, "seconds": dt, "frames_per_s": n / dt, "cpu_seconds": cpu,
+                     "frames_per_cpu_s": n / cpu, "target": 1e6})
     return rows
 
 
@@ -80,11 +85,12 @@ def bench_vertices(bm: BodyModel, frames: int, repeats: int, device: str) -> lis
     rows = []
     for corr in (True, False):
         for chunk in (64, 256):
-            dt = _best(lambda c=corr, k=chunk: bm.vertices(pose, trans, betas, pose_correctives=c, chunk=k,
+            dt, cpu = _best(lambda c=corr, k=chunk: bm.vertices(pose, trans, betas, pose_correctives=c, chunk=k,
                                                            device=device), repeats)
             rows.append({"name": f"vertices {bm.model_type} V={bm.arrays.v_template.shape[0]}, "
                                  f"correctives={'on' if corr else 'off'}, chunk {chunk}, {device}",
-                         "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "target": 5e3})
+                         "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "cpu_seconds": cpu,
+                         "frames_per_cpu_s": frames / cpu, "target": 5e3})
     return rows
 
 
@@ -112,13 +118,14 @@ def main() -> None:
     from rich.table import Table
 
     table = Table(title="body models (1 thread)")
-    for c in ("benchmark", "frames", "s", "frames/s", "target", "ok"):
+    for c in ("benchmark", "frames", "wall s", "frames/s", "frames/cpu-s", "target", "ok (cpu)"):
         table.add_column(c)
     for r in rows:
         table.add_row(r["name"], str(r["frames"]), f"{r['seconds']:.3f}", f"{r['frames_per_s']:,.0f}",
-                      f"{r['target']:,.0f}", "yes" if r["frames_per_s"] >= r["target"] else "no")
+                      f"{r['frames_per_cpu_s']:,.0f}", f"{r['target']:,.0f}",
+                      "yes" if r["frames_per_cpu_s"] >= r["target"] else "no")
     Console().print(table)
-    out = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
+    out = {"load_average": os.getloadavg(), "machine": {"platform": platform.platform(), "processor": platform.processor(),
                        "cpu_count": os.cpu_count(), "torch": torch.__version__,
                        "device": args.device if args.device == "cpu" else torch.cuda.get_device_name()},
            "synthetic_model": args.body_models is None, "results": rows}

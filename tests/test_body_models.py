@@ -45,7 +45,8 @@ def test_fk_backends_agree_and_validate():
     rest = sk.MEAN_SHAPE_REST_JOINTS["smplx"]
     aa = rng.normal(0, 1.0, (50, 55, 3))
     aa[0] = 0.0
-    aa[1, 3] = [1e-9, 0, 0]  # tiny angles take the series branch
+    aa[1, 3] = [1e-9, 0, 0]  # tiny angles
+    aa[2, :, 0] = np.linspace(0, 4 * np.pi, 55)  # beyond 2 pi the kernel leaves its series branch
     tr = rng.normal(size=(50, 3))
     a = forward_kinematics(aa, rest, sk.SMPLX_PARENTS, tr, backend="numpy")
     b = forward_kinematics(aa, rest, sk.SMPLX_PARENTS, tr, backend="numba")

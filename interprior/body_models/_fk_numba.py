@@ -1,15 +1,23 @@
 """Compiled rigid-FK kernel (numba). Imported lazily by :mod:`interprior.body_models.kinematics`.
 
 One pass per frame over the joints in index order (parents precede children), axis-angle -> quaternion inline,
-no temporaries. Arrays: ``a`` (T, J, 3) local axis-angle [rad]; ``off`` (J, 3) parent-relative rest offsets [m]
+no temporaries. libm sin/cos took ~75% of the FK time, so the quaternion of angles up to 2 pi comes from short
+Taylor series (quarter angle + double-angle formulas; accurate to float64 rounding, branch-free, no division). Arrays: ``a`` (T, J, 3) local axis-angle [rad]; ``off`` (J, 3) parent-relative rest offsets [m]
 (row 0 absolute); ``parents`` (J,) int64; ``trans`` (T, 3) [m]; outputs ``P`` (T, J, 3) [m] and ``Q`` (T, J, 4)
 wxyz global rotations.
 """
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
+
+_TWO_PI = 2.0 * math.pi
+# Taylor coefficients: sinc(u) = sum (-1)^n u^2n / (2n+1)!, cos(u) = sum (-1)^n u^2n / (2n)!
+_S1, _S2, _S3, _S4, _S5, _S6, _S7, _S8, _S9 = ((-1) ** n / math.factorial(2 * n + 1) for n in range(1, 10))
+_C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10 = ((-1) ** n / math.factorial(2 * n) for n in range(1, 11))
 
 
 @numba.njit(cache=True, fastmath=True, nogil=True)
@@ -22,12 +30,22 @@ def fk_kernel(a, off, parents, trans, P, Q):  # pragma: no cover - compiled
             y = a[t, j, 1]
             z = a[t, j, 2]
             ang = np.sqrt(x * x + y * y + z * z)
-            h = 0.5 * ang
-            if ang < 1e-4:
-                k = 0.5 - ang * ang / 48.0
-            else:
+            if ang <= _TWO_PI:
+                # quarter angle u = ang/4 in [0, pi/2]: Taylor series of sinc(u) and cos(u) (error < 1e-15),
+                # then double-angle: sin(ang/2) = 2 sin u cos u, cos(ang/2) = 1 - 2 sin^2 u; k = sin(ang/2) / ang
+                u = 0.25 * ang
+                u2 = u * u
+                sc = 1.0 + u2 * (_S1 + u2 * (_S2 + u2 * (_S3 + u2 * (_S4 + u2 * (_S5 + u2 * (_S6 + u2 * (
+                    _S7 + u2 * (_S8 + u2 * _S9))))))))
+                cu = 1.0 + u2 * (_C1 + u2 * (_C2 + u2 * (_C3 + u2 * (_C4 + u2 * (_C5 + u2 * (_C6 + u2 * (
+                    _C7 + u2 * (_C8 + u2 * (_C9 + u2 * _C10)))))))))
+                su = u * sc
+                k = 0.5 * sc * cu
+                bw = 1.0 - 2.0 * su * su
+            else:  # rare: angles beyond 2 pi
+                h = 0.5 * ang
                 k = np.sin(h) / ang
-            bw = np.cos(h)
+                bw = np.cos(h)
             bx = x * k
             by = y * k
             bz = z * k

@@ -73,7 +73,8 @@ def smpl_to_humanoid_bodies(pose, trans, betas=None, *, model_type: str = "smplx
         joints, grot = forward_kinematics(pose, sk.mean_shape_rest_joints(model_type), sk.PARENTS[model_type],
                                           trans, dtype=dtype)
     idx = sk.TO_INTERMIMIC[model_type]
-    body_quat = grot[:, idx] @ _RIGHT_U_INV.astype(grot.dtype)
+    g = grot[:, idx]
+    body_quat = (g.reshape(-1, 4) @ _RIGHT_U_INV.astype(g.dtype)).reshape(g.shape)  # one GEMM over all bodies
     return joints[:, idx], body_quat
 
 
