@@ -138,3 +138,27 @@ def test_split_json_and_filter(tmp_path):
     assert behave.discover(tmp_path, ConvertOptions(split="train")) == []
     (item,) = behave.discover(tmp_path, ConvertOptions(split="test"))
     assert item.info["split"] == "test" and item.info["split_rule"] == "split.json"
+
+
+@pytest.mark.slow  # ~85 MB synthetic model file + LBS: 5-20 s
+def test_with_body_model_files_uses_subject_skeleton_and_vertex_floor(tmp_path):
+    """Synthetic official-layout SMPL-H files: the subject skeleton J(β) is used and the floor is the lowest body
+    vertex or object point over all frames (checked on vertices recomputed from the converted parameters)."""
+    from interprior.body_models import BodyModel, smpl_to_humanoid_bodies, write_synthetic_model
+
+    models = tmp_path / "models"
+    write_synthetic_model(models, "smplh", "female")
+    write_behave(tmp_path / "src", gap=None, num_frames=30)
+    o = ConvertOptions(body_models_dir=str(models))
+    conv = behave.convert(behave.discover(tmp_path / "src", o)[0], o)
+    (seq,) = conv.sequences
+    assert seq.meta.extra["skeleton_kind"] == "model"
+    assert seq.meta.extra["floor_rule"] == "vertices_min_all_frames+object"
+    bm = BodyModel.load("smplh", "female", models, num_betas=10, flat_hand_mean=True)
+    pose, trans = seq.human.smpl_pose.astype(np.float64), seq.human.smpl_trans.astype(np.float64)
+    verts, _ = bm.vertices(pose, trans, seq.human.betas, pose_correctives=False)
+    obj = posed_vertices(conv.objects[seq.meta.object_id], seq.object.pos.astype(np.float64),
+                         seq.object.quat.astype(np.float64))  # fmt: skip
+    assert abs(min(verts[..., 2].min(), obj[..., 2].min())) < 1e-4  # floor exactly at the lowest point
+    body_pos, _ = smpl_to_humanoid_bodies(pose, trans, seq.human.betas, body_model=bm)
+    assert np.abs(body_pos - seq.human.body_pos).max() < 1e-4  # bodies = the model's joints of the kept params
