@@ -83,11 +83,30 @@ def test_mean_shape_fallback(monkeypatch):
         bm.forward(np.zeros((T, 55, 3)))
 
 
-def test_missing_gender_names_the_folder(tmp_path):
-    (tmp_path / "smplx").mkdir()
+def test_missing_gender_names_the_folder(synth_dir, tmp_path):
     with pytest.raises(InputError, match="no model file") as e:
-        BodyModel.load("smplx", "female", tmp_path)
-    assert str(tmp_path) in str(e.value)
+        BodyModel.load("smplx", "male", synth_dir)  # only the female SMPL-X file exists
+    assert str(synth_dir) in str(e.value)
+    with pytest.warns(MeanShapeWarning, match="none under"):  # a folder without any SMPL-X file -> mean shape
+        assert BodyModel.load("smplx", "male", tmp_path).skeleton_kind == "mean_shape"
+
+
+def test_amass_layout_without_hand_keys(synth_dir, tmp_path):
+    """human_body_prior / AMASS ``smplh/<gender>/model.npz`` files carry no hand PCA or mean: hands are flat."""
+    from interprior.body_models.model_files import read_model_arrays
+
+    raw = read_model_arrays(synth_dir / "smplh" / "SMPLH_MALE.pkl")
+    keep = {k: v for k, v in raw.items() if not k.startswith("hands_")}
+    out = tmp_path / "smplh" / "male" / "model.npz"
+    out.parent.mkdir(parents=True)
+    np.savez(out, **keep)
+    with pytest.warns(UserWarning, match="hands are flat"):
+        bm = BodyModel.load("smplh", "male", tmp_path)
+    ref = BodyModel.load("smplh", "male", synth_dir, flat_hand_mean=True)
+    pose = np.random.default_rng(7).normal(0, 0.4, (3, 52, 3))
+    np.testing.assert_allclose(bm.forward(pose)[0], ref.forward(pose)[0], atol=1e-12)
+    with pytest.raises(InputError, match="PCA"):
+        BodyModel.load("smplh", "male", tmp_path, use_pca=True)
 
 
 # ----------------------------------------------------------------------------------------------- synthetic files
