@@ -18,6 +18,8 @@ def register(app: typer.Typer) -> None:
         contact_distance: float = typer.Option(0.02, help="m: below -> contact (label 1)."),
         no_contact_distance: float = typer.Option(0.10, help="m: above -> surely no contact (label -1)."),
         spacing: float = typer.Option(0.03, help="m: spacing of the body surface samples."),
+        body_models: Path | None = typer.Option(None, "--body-models",
+                                                help="SMPL-family model files: use posed mesh vertices per body."),
     ) -> None:
         """Fill contact/* (signed_distance, nearest, body, ground, object) of every sequence, in place.
 
@@ -32,7 +34,8 @@ def register(app: typer.Typer) -> None:
         cfg = FeaturesConfig(contact=ContactConfig(contact_distance=contact_distance,
                                                    no_contact_distance=no_contact_distance),
                              surface_spacing=spacing, backend=backend)
-        rep = compute_corpus_features(corpus, assets_dir=assets, jobs=jobs, force=force, cfg=cfg)
+        rep = compute_corpus_features(corpus, assets_dir=assets, jobs=jobs, force=force, cfg=cfg,
+                                      body_models_dir=body_models)
         d = rep.to_dict()
         table = Table(title=f"features: {corpus}")
         for col in ("done", "skipped", "failed", "frames", "frames/s", "seconds"):

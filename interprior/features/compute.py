@@ -44,13 +44,15 @@ def compute_contacts(
     surface: BodySurface,
     geometry: ObjectGeometry,
     cfg: ContactConfig | None = None,
-    chunk_frames: int = 256,
+    chunk_frames: int = 128,
+    vertices: tuple | None = None,
 ) -> ContactTrack:
     """All ``contact/*`` arrays of one sequence (see ``interprior.features.labels`` for the definitions).
 
     Uses ``seq.human.body_pos (T, B, 3)`` m / ``body_quat (T, B, 4)`` wxyz / ``body_lin_vel`` m/s and
     ``seq.object`` (pos m, quat wxyz, velocities), all world frame; ``surface`` must list the sequence's
-    bodies in the same order.
+    bodies in the same order.  ``vertices = (world_vertices (T, V, 3) m, vertex_ids (P,), offsets (B + 1,))``
+    switches the distances to posed body-model vertices (``interprior.features.mesh_vertices``).
     """
     cfg = cfg or ContactConfig()
     h, o = seq.human, seq.object
@@ -59,8 +61,17 @@ def compute_contacts(
             f"sequence {seq.sequence_id!r} has {h.body_pos.shape[1]} bodies, the body surface "
             f"has {surface.num_bodies} ({surface.source})"
         )
-    sd, nearest, low = body_object_distances(surface, h.body_pos, h.body_quat, o.pos, o.quat, geometry.backend,
-                                             chunk_frames=chunk_frames, with_heights=True)
+    if vertices is not None:
+        from interprior.features.mesh_vertices import vertex_object_distances
+
+        verts, ids, offsets = vertices
+        if len(offsets) - 1 != surface.num_bodies or verts.shape[0] != seq.num_frames:
+            raise ValueError(f"vertices: {len(offsets) - 1} bodies / {verts.shape[0]} frames, expected "
+                             f"{surface.num_bodies} / {seq.num_frames}")
+        sd, nearest, low = vertex_object_distances(verts, ids, offsets, o.pos, o.quat, geometry.backend, chunk_frames)
+    else:
+        sd, nearest, low = body_object_distances(surface, h.body_pos, h.body_quat, o.pos, o.quat, geometry.backend,
+                                                 chunk_frames=chunk_frames, with_heights=True)
     body = body_contact_labels(sd, cfg.contact_distance, cfg.no_contact_distance)
     speed_xy = np.linalg.norm(np.asarray(h.body_lin_vel, np.float32)[..., :2], axis=-1)
     ground = ground_contact_labels(low, speed_xy, cfg.ground_height, cfg.ground_speed)
@@ -69,8 +80,8 @@ def compute_contacts(
     attrs = {
         **{f"cfg_{k}": v for k, v in cfg.as_attrs().items()},
         "features_version": FEATURES_VERSION,
-        "body_surface": surface.source,
-        "body_surface_points": int(len(surface.points)),
+        "body_surface": "mesh_vertices" if vertices is not None else surface.source,
+        "body_surface_points": int(len(vertices[1]) if vertices is not None else len(surface.points)),
         "distance_backend": geometry.kind,
         "signed_distance_units": "m, negative inside the object",
         "nearest_frame": "world",

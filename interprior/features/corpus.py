@@ -56,6 +56,7 @@ class FeaturesReport:
     frames: int = 0
     seconds: float = 0.0
     backends: dict[str, str] = field(default_factory=dict)
+    surfaces: dict[str, str] = field(default_factory=dict)  # sequence -> body geometry used (vertex path)
 
     @property
     def ok(self) -> bool:
@@ -67,7 +68,8 @@ class FeaturesReport:
             "counts": {"done": len(self.done), "skipped": len(self.skipped), "failed": len(self.failed)},
             "frames_computed": self.frames,
             "frames_per_second": round(self.frames / self.seconds, 1) if self.seconds > 0 else None,
-            "object_backends": self.backends, "failures": self.failed, "done": self.done,
+            "object_backends": self.backends, "body_geometry": self.surfaces, "failures": self.failed,
+            "done": self.done,
         }  # fmt: skip
 
 
@@ -89,9 +91,50 @@ def _init_worker(surfaces: dict, geometries: dict, cfg: ContactConfig) -> None:
     _WORKER.update(surfaces=surfaces, geometries=geometries, cfg=cfg)
 
 
-def _compute_one(seq):
+def _compute_one(seq, vertices=None):
     w = _WORKER
-    return compute_contacts(seq, w["surfaces"][seq.meta.embodiment], w["geometries"][seq.meta.object_id], w["cfg"])
+    return compute_contacts(seq, w["surfaces"][seq.meta.embodiment], w["geometries"][seq.meta.object_id], w["cfg"],
+                            vertices=vertices)
+
+
+def vertex_inputs(seq, body_models_dir, cache: dict, body_names: list[str], max_per_body: int = 128):
+    """``(vertices (T, P, 3) world m, ids (P,), offsets (B + 1,))`` of the posed body-model mesh of ``seq``
+    for ``compute_contacts(..., vertices=...)``, or ``(None, reason)`` when the sequence carries no SMPL
+    parameters, the model files are missing, or the posed joints do not reproduce the sequence's bodies
+    (median > 2 cm: other parameters/frame), in which case the collision primitives are used."""
+    from interprior.body_models import skeleton as sk
+    from interprior.features.mesh_vertices import joint_to_body, vertex_segmentation
+
+    h = seq.human
+    model_type = str(seq.meta.extra.get("smpl_model", ""))
+    if h.smpl_pose is None or h.smpl_trans is None or model_type not in sk.MODEL_TYPES:
+        return None, "no SMPL parameters"
+    betas = np.zeros(10) if h.betas is None else np.asarray(h.betas, np.float64).reshape(-1)
+    key = (model_type, seq.meta.gender, len(betas))
+    if key not in cache:
+        import warnings
+
+        from interprior.body_models.body_model import BodyModel
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            bm = BodyModel.load(model_type, seq.meta.gender, body_models_dir, num_betas=len(betas))
+        seg = None
+        if bm.skeleton_kind == "model":
+            seg = vertex_segmentation(bm.arrays.weights, joint_to_body(model_type, body_names), len(body_names),
+                                      max_per_body)
+        cache[key] = (bm, seg)
+    bm, seg = cache[key]
+    if seg is None:
+        return None, "no body-model files"
+    verts, joints = bm.vertices(h.smpl_pose, h.smpl_trans, betas)
+    table = sk.SMPLX_TO_INTERMIMIC if model_type == "smplx" else sk.SMPLH_TO_INTERMIMIC
+    have = table < joints.shape[1]
+    err = float(np.median(np.linalg.norm(joints[:, table[have]] - h.body_pos[:, have], axis=-1)))
+    if err > 0.02:
+        return None, f"posed joints differ from body_pos by {err * 100:.1f} cm (median)"
+    ids, offsets = seg
+    return (np.ascontiguousarray(verts[:, ids], np.float32), np.arange(len(ids)), offsets), "mesh vertices"
 
 
 def _arrays(seq, track, digest: str) -> tuple[dict, dict]:
@@ -123,11 +166,14 @@ def compute_corpus_features(
     cfg: FeaturesConfig | None = None,
     progress: bool = True,
     surfaces: dict | None = None,
+    body_models_dir: str | Path | None = None,
 ) -> FeaturesReport:
     """Fill ``contact/*`` of every sequence of reference file ``path`` in place (module docstring).
 
     ``surfaces`` optionally maps embodiment names to :class:`~interprior.features.body_surface.BodySurface`
     (custom body geometry); others come from the embodiment registry's collision primitives.
+    ``body_models_dir``: SMPL-family model files; sequences that carry SMPL parameters then use their posed
+    mesh vertices segmented per body (:func:`vertex_inputs`), the others the collision primitives.
     """
     from interprior.features.geometry import object_geometry, surface_for_embodiment
     from interprior.reference.edit import update_sequence_group
@@ -135,7 +181,8 @@ def compute_corpus_features(
 
     path = Path(path)
     cfg = cfg or FeaturesConfig()
-    digest = cfg.digest()
+    digest = cfg.digest() + ("+verts" if body_models_dir else "")
+    vcache: dict = {}
     report = FeaturesReport(path=str(path))
     t0 = time.perf_counter()
     atomic_write_text(path.with_name(path.name + ".features-config.json"),
@@ -178,6 +225,13 @@ def compute_corpus_features(
         with open_reference(path) as rf:
             return rf.read_sequence(sid)
 
+    def verts_for(seq):
+        if not body_models_dir:
+            return None
+        v, note = vertex_inputs(seq, body_models_dir, vcache, surfaces[seq.meta.embodiment].body_names)
+        report.surfaces[seq.sequence_id] = note
+        return v
+
     bar = _progress(progress, len(pending))
     try:
         if jobs <= 1:
@@ -185,7 +239,7 @@ def compute_corpus_features(
                 try:
                     seq = read(sid)
                     write(seq, compute_contacts(seq, surfaces[seq.meta.embodiment], geometries[seq.meta.object_id],
-                                                cfg.contact))
+                                                cfg.contact, vertices=verts_for(seq)))
                 except Exception as exc:  # noqa: BLE001
                     report.failed.append(_error(path, sid, exc))
                 bar(sid)
@@ -201,7 +255,7 @@ def compute_corpus_features(
                         sid = queue.pop(0)
                         try:
                             seq = read(sid)
-                            running[pool.submit(_compute_one, seq)] = seq
+                            running[pool.submit(_compute_one, seq, verts_for(seq))] = seq
                         except Exception as exc:  # noqa: BLE001
                             report.failed.append(_error(path, sid, exc))
                             bar(sid)
