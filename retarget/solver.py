@@ -237,7 +237,18 @@ def _stance_anchors(ps: torch.Tensor, run: list[torch.Tensor], drift: torch.Tens
 
 
 def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torch.Tensor, dict]:
-    """Retarget one sequence.  Returns ``x (T, 6+D)`` and a log of per-iteration costs."""
+    """Retarget one sequence (or a batch, see ``Problem.starts``).  Returns ``x (T, 6+D)`` and a log of
+    per-iteration costs.  Runs torch single-threaded (restored afterwards): its tensors are small and intra-op
+    threads measured 8x slower wall time on a loaded 2-core machine; parallelism is one worker per core."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _solve(tree, prob, cfg)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torch.Tensor, dict]:
     T, n, nd = prob.targets.shape[0], tree.num_vars, tree.num_dofs
     lo, hi = tree.lower + cfg.limit_margin, tree.upper - cfg.limit_margin
     if prob.x0 is not None:

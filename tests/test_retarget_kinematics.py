@@ -1,0 +1,90 @@
+"""Batched torch FK / Jacobians of the retargeter against MuJoCo and finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from interprior.geometry import rotations as R
+from interprior.retarget import kinematics as K
+
+
+@pytest.fixture(scope="module")
+def g1():
+    from interprior.embodiments import get_embodiment
+
+    model = get_embodiment("g1").build_spec().compile()
+    return model, K.tree_from_model(model)
+
+
+def _random_x(tree, n, seed=0):
+    rng = np.random.default_rng(seed)
+    lo, hi = tree.lower.numpy(), tree.upper.numpy()
+    x = np.zeros((n, tree.num_vars))
+    x[:, 0:3] = rng.normal(size=(n, 3))
+    x[:, 3:6] = rng.normal(size=(n, 3)) * 0.7
+    x[:, 6:] = rng.uniform(lo, hi, size=(n, tree.num_dofs))
+    ref = R.quat_to_matrix(R.quat_normalize(rng.normal(size=(n, 4))))
+    return torch.from_numpy(x), torch.from_numpy(ref)
+
+
+def test_tree_matches_embodiment(g1):
+    model, tree = g1
+    from interprior.embodiments import get_embodiment
+
+    emb = get_embodiment("g1")
+    assert tree.body_names == tuple(emb.body_names)
+    assert tree.dof_names == tuple(emb.dof_names)
+    assert tree.num_dofs == 29 and tree.num_vars == 35
+    # published G1 ranges (docs/embodiments.md §1.2)
+    i = tree.dof_names.index("left_knee_joint")
+    assert tree.lower[i].item() == pytest.approx(-0.087267, abs=1e-5)
+    assert tree.upper[i].item() == pytest.approx(2.8798, abs=1e-4)
+
+
+def test_forward_equals_mujoco(g1):
+    import mujoco
+
+    model, tree = g1
+    x, ref = _random_x(tree, 16)
+    fk = K.forward(tree, x, ref)
+    d = mujoco.MjData(model)
+    for t in range(len(x)):
+        rot = ref[t].numpy() @ R.axis_angle_to_matrix(x[t, 3:6].numpy())
+        d.qpos[:3], d.qpos[3:7], d.qpos[7:] = x[t, :3].numpy(), R.matrix_to_quat(rot), x[t, 6:].numpy()
+        mujoco.mj_kinematics(model, d)
+        np.testing.assert_allclose(fk.pos[t].numpy(), d.xpos[1:], atol=1e-12)
+        np.testing.assert_allclose(fk.rot[t].numpy(), d.xmat[1:].reshape(-1, 3, 3), atol=1e-12)
+
+
+def test_point_jacobians_match_finite_differences(g1):
+    _, tree = g1
+    x, ref = _random_x(tree, 3, seed=1)
+    body = torch.tensor([0, 6, 15, 22, 29])
+    local = torch.tensor(np.random.default_rng(2).normal(size=(5, 3)) * 0.1)
+    fk = K.forward(tree, x, ref)
+    pw = K.points_world(fk, body, local)
+    J = K.point_jacobian(tree, fk, body, pw)
+    eps = 1e-6
+    Jn = torch.zeros_like(J)
+    for v in range(tree.num_vars):
+        xp = x.clone()
+        xp[:, v] += eps
+        Jn[..., v] = (K.points_world(K.forward(tree, xp, ref), body, local) - pw) / eps
+    assert (J - Jn).abs().max() < 1e-5
+    # sparse rows give the same numbers
+    t = torch.tensor([0, 2, 1])
+    k = torch.tensor([4, 1, 3])
+    Jr = K.point_jacobian_rows(tree, K.take_frames(fk, t), body[k], pw[t, k])
+    assert torch.allclose(Jr, J[t, k], atol=1e-12)
+
+
+def test_right_jacobian_first_order():
+    rng = np.random.default_rng(3)
+    v = torch.tensor(rng.normal(size=(8, 3)))
+    dv = torch.tensor(rng.normal(size=(8, 3))) * 1e-6
+    lhs = K.so3_exp(v + dv)
+    rhs = K.so3_exp(v) @ K.so3_exp((K.right_jacobian(v) @ dv[..., None])[..., 0])
+    assert (lhs - rhs).abs().max() < 1e-11
+    assert torch.allclose(K.right_jacobian(torch.zeros(1, 3, dtype=torch.float64)), torch.eye(3, dtype=torch.float64))
