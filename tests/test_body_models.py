@@ -280,3 +280,15 @@ def test_quat_outputs_are_unit(synth_dir):
     _, q = bm.forward(np.random.default_rng(4).normal(0, 2, (10, 55, 3)))
     np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-12)
     assert quat_angle_between(q[:, 0], q[:, 0]).max() < 1e-6
+
+
+@pytest.mark.parametrize("model_type,gender", [("smplh", "male"),
+                                               pytest.param("smplx", "female", marks=pytest.mark.slow)])
+def test_smplx_module_from_sanitised_arrays(synth_dir, tmp_path, model_type, gender):
+    """``smplx_module()`` builds smplx from the safely-read arrays (no unpickling of user files by smplx)."""
+    bm = BodyModel.load(model_type, gender, synth_dir, num_betas=10)
+    model = bm.smplx_module(cache_dir=tmp_path)
+    pose = np.random.default_rng(8).normal(0, 0.4, (2, bm.num_joints, 3))
+    betas = np.linspace(-1, 1, 10)
+    ref, _ = _smplx_joints(model, pose, betas, np.zeros((2, 3)), model_type)
+    assert np.abs(bm.forward(pose, None, betas)[0] - ref[:, : bm.num_joints]).max() < 1e-5
