@@ -4,10 +4,11 @@ Kernel used by :class:`interprior.body_models.BodyModel`: rest joints are comput
 the β = 0 table), then every frame is posed by pure rigid FK, exactly what SMPL/SMPL-H/SMPL-X do to their joints
 (posed joints do not depend on blend shapes, only on the rest joints ``J(β)``).
 
-Implementation notes (measured, see ``benchmarks/bench_body_models.py``): quaternions are kept component-major
-(four ``(T, J)`` planes instead of ``(T, J, 4)``) and the tree is processed level by level (all joints at the same
-depth in one vectorised step), so the Python overhead is ~12 steps for the 52-joint tree whatever the number of
-frames. Everything is numpy; float32 is ~2x faster than float64 and accurate to ~1e-6 m.
+Backends (measured with ``benchmarks/bench_body_models.py``, 52 joints, one core): the default is a numba kernel
+(``_fk_numba.fk_kernel``: one fused pass per frame, series sin/cos) at ~1M frames/s; the numpy fallback (used
+when numba is missing or ``INTERPRIOR_NO_NUMBA=1``) keeps quaternions component-major and walks the tree level by
+level (all joints of one depth in one vectorised step, ~12 steps for 52 joints) at ~0.1M frames/s — numpy's
+one-pass-per-operation style cannot fuse the ~60 operations per joint. Both agree to 1e-12 m.
 """
 
 from __future__ import annotations
@@ -60,7 +61,8 @@ def forward_kinematics(
     Args:
         local_aa: (T, J, 3) axis-angle (radians) of each joint's rotation relative to its parent, in the model's
             own frame (row 0 = global orient).
-        rest_joints: (J, 3) or (T, J, 3) rest-pose joint positions (metres, model frame, e.g. SMPL canonical y-up).
+        rest_joints: (J, 3) rest-pose joint positions (metres, model frame, e.g. SMPL canonical y-up); (T, J, 3)
+            per-frame rest skeletons are accepted by the numpy backend.
         parents: (J,) parent indices, -1 for the root, parents before children.
         trans: (T, 3) translation (metres) added to every joint (smplx ``transl``: root = J0 + trans), or None.
         dtype: compute dtype (np.float32 or np.float64).
@@ -72,7 +74,8 @@ def forward_kinematics(
         both in the frame of the parameters.
     """
     if backend == "auto":
-        backend = "numba" if _numba_kernel() is not None else "numpy"
+        per_frame_rest = np.ndim(rest_joints) == 3
+        backend = "numba" if _numba_kernel() is not None and not per_frame_rest else "numpy"
     if backend == "numba":
         return _fk_numba(local_aa, rest_joints, parents, trans, dtype)
     if backend != "numpy":
