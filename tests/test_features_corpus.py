@@ -131,8 +131,9 @@ def test_procedural_lift_events(tmp_path, shared_fixtures):
     walking = slice(10, g - 40)
     # a foot is planted in most walking frames (the procedural gait lifts the new stance foot ~4 cm for a few
     # frames at each step change)
-    assert ct.ground[walking][:, feet].max(axis=1).mean() >= 0.7
-    assert ct.ground[walking][:, feet].min(axis=1).max() == 0  # and never both: it walks
+    assert (ct.ground[walking][:, feet].max(axis=1) == 1).mean() >= 0.7
+    assert ct.ground[walking][:, feet].min(axis=1).max() <= 0  # and never both: it walks
+    assert (ct.ground[walking][:, feet] == -1).any(axis=1).mean() > 0.3  # a swing foot clears 10 cm
 
 
 def test_cli(tmp_path):

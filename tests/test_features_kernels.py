@@ -40,9 +40,10 @@ def test_config_rejects_inverted_thresholds():
 
 
 def test_ground_labels():
-    h = np.array([[0.0, 0.02, 0.04, 0.01]])
-    v = np.array([[0.1, 0.5, 0.0, 0.29]])
-    assert ground_contact_labels(h, v).tolist() == [[1, 0, 0, 1]]
+    h = np.array([[0.0, 0.02, 0.04, 0.01, 0.11, 0.5]])
+    v = np.array([[0.1, 0.5, 0.0, 0.29, 0.0, 2.0]])
+    assert ground_contact_labels(h, v).tolist() == [[1, 0, 0, 1, -1, -1]]
+    assert ground_contact_labels(h, v, clear_height=0.2).tolist() == [[1, 0, 0, 1, 0, -1]]
 
 
 def test_segment_min_hand_values():

@@ -3,7 +3,7 @@
 Two sources, in order of preference:
 
 * SMPL-family mesh vertices segmented per body (when body-model files exist; see
-  :func:`surface_from_vertex_segmentation`), the geometry InterMimic's upstream labels were computed on;
+  ``interprior.features.mesh_vertices``), the geometry InterMimic's upstream labels were computed on;
 * the embodiment's **collision primitives** (capsules, boxes, spheres, cylinders, meshes of the simulated
   humanoid or the G1) in each body's frame (:func:`surface_from_primitives`).
 
@@ -315,30 +315,3 @@ def primitives_from_mjmodel(model, body_names: list[str], collision_only: bool =
 def surface_from_mjmodel(model, body_names: list[str], **kw) -> BodySurface:
     """:func:`surface_from_primitives` over a compiled MuJoCo model's collision geoms."""
     return surface_from_primitives(primitives_from_mjmodel(model, body_names), body_names, **kw)
-
-
-def surface_from_vertex_segmentation(
-    rest_vertices: np.ndarray, vertex_body: np.ndarray, body_names: list[str], max_points: int = 96, seed: int = 0
-) -> np.ndarray:
-    """Per-body subsets of SMPL-family mesh vertices: returns the flat vertex ids ``(P,)`` sorted by body
-    (at most ``max_points`` per body, farthest-point-free random subsample with ``seed``) and their
-    offsets ``(B + 1,)``.  ``vertex_body (V,)`` assigns each vertex to a body index (e.g. the argmax of the
-    skinning weights mapped to the embodiment's bodies); ``rest_vertices (V, 3)`` m only fixes V.
-
-    Mesh vertices are posed per frame by the body model (not rigid), so distances on this path are taken
-    from world vertices ``(T, V, 3)`` gathered with the returned ids (see ``distances.per_body_distances``).
-    """
-    rng = np.random.default_rng(seed)
-    vertex_body = np.asarray(vertex_body)
-    if vertex_body.shape != (len(rest_vertices),):
-        raise ValueError(f"vertex_body must be ({len(rest_vertices)},), got {vertex_body.shape}")
-    ids, counts = [], []
-    for b in range(len(body_names)):
-        own = np.flatnonzero(vertex_body == b)
-        if len(own) > max_points:
-            own = np.sort(rng.choice(own, max_points, replace=False))
-        if len(own) == 0:
-            raise ValueError(f"no mesh vertex is assigned to body {body_names[b]!r}")
-        ids.append(own)
-        counts.append(len(own))
-    return np.concatenate(ids), np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)

@@ -74,7 +74,7 @@ def compute_contacts(
                                                  chunk_frames=chunk_frames, with_heights=True)
     body = body_contact_labels(sd, cfg.contact_distance, cfg.no_contact_distance)
     speed_xy = np.linalg.norm(np.asarray(h.body_lin_vel, np.float32)[..., :2], axis=-1)
-    ground = ground_contact_labels(low, speed_xy, cfg.ground_height, cfg.ground_speed)
+    ground = ground_contact_labels(low, speed_xy, cfg.ground_height, cfg.ground_speed, cfg.ground_clear_height)
     obj_low = object_lowest_height(geometry.hull_vertices, o.pos, o.quat)
     held = object_held_labels(sd.min(axis=1), obj_low, o.lin_vel, o.ang_vel, seq.fps, cfg)
     attrs = {
@@ -87,6 +87,7 @@ def compute_contacts(
         "nearest_frame": "world",
         "body_labels": "1 contact (< contact_distance), 0 unknown, -1 no contact (> no_contact_distance)",
         "object_labels": "1 held or moved by the human: touched and not resting on the floor and not falling",
+        "ground_labels": "1 planted (low and slow), 0 unknown, -1 off the floor (> ground_clear_height)",
     }
     return ContactTrack(body=body, object=held, signed_distance=sd.astype(np.float32),
                         nearest=nearest.astype(np.float32), ground=ground, attrs=attrs)

@@ -26,7 +26,7 @@ def stage_features(ctx) -> str:
         "hand_contact_frames": int((c.body[:, hands] == 1).any(axis=1).sum()),
         "object_held_frames": int(c.object.sum()),
         "first_held_frame": int(np.argmax(c.object)) if c.object.any() else -1,
-        "ground_contact_frames": int(c.ground.any(axis=1).sum()),
+        "ground_contact_frames": int((c.ground == 1).any(axis=1).sum()),
         "min_signed_distance_m": float(c.signed_distance.min()),
         "backends": rep.backends,
     }

@@ -7,10 +7,11 @@ Definitions (all thresholds are fields of :class:`ContactConfig`, stored as ``co
     ``-1`` where it is above ``no_contact_distance`` (10 cm), ``0`` (unknown) in between — the three-way
     InterMimic label (formats.md §5.3, columns 331:383), so a policy is not punished for near misses.
 
-``contact/ground (T, B) int8``
-    ``1`` where the body's lowest surface point is below ``ground_height`` (3 cm above z = 0) **and** the
-    body's horizontal speed is below ``ground_speed`` (0.3 m/s, a planted, non-sliding support); ``0``
-    otherwise.  Computed for every body (feet, but also hands or the pelvis when someone sits on the
+``contact/ground (T, B) int8``, same coding as ``contact/body``
+    ``1`` where the body's lowest point is below ``ground_height`` (3 cm above z = 0) **and** the body's
+    horizontal speed is below ``ground_speed`` (0.3 m/s, a planted, non-sliding support); ``-1`` where the
+    lowest point is above ``ground_clear_height`` (10 cm: surely off the floor); ``0`` in between (low but
+    sliding or lifting).  Computed for every body (feet, but also hands or the pelvis when someone sits on the
     floor); the embodiment's foot bodies are the usual consumers.
 
 ``contact/object (T,) int8`` — "the object is held or moved by the human"
@@ -47,6 +48,7 @@ class ContactConfig:
     no_contact_distance: float = 0.10
     ground_height: float = 0.03
     ground_speed: float = 0.3
+    ground_clear_height: float = 0.10
     floor_support_height: float = 0.02
     rest_speed: float = 0.05
     rest_angular_speed: float = 0.3
@@ -75,13 +77,18 @@ def body_contact_labels(signed_distance: np.ndarray, contact: float = 0.02, no_c
 
 
 def ground_contact_labels(
-    lowest_height: np.ndarray, horizontal_speed: np.ndarray, height: float = 0.03, speed: float = 0.3
+    lowest_height: np.ndarray, horizontal_speed: np.ndarray, height: float = 0.03, speed: float = 0.3,
+    clear_height: float = 0.10,
 ) -> np.ndarray:
-    """Body-floor contact ``(T, B) int8`` in {0, 1}: lowest surface point below ``height`` metres above
-    z = 0 and horizontal speed ``(T, B)`` m/s below ``speed``."""
+    """Body-floor contact ``(T, B) int8``: 1 where the lowest point ``(T, B)`` m is below ``height`` above
+    z = 0 and the horizontal speed ``(T, B)`` m/s below ``speed``; -1 where the lowest point is above
+    ``clear_height``; 0 otherwise."""
     h = np.asarray(lowest_height)
     v = np.asarray(horizontal_speed)
-    return ((h < height) & (v < speed)).astype(np.int8)
+    out = np.zeros(h.shape, np.int8)
+    out[(h < height) & (v < speed)] = 1
+    out[h > clear_height] = -1
+    return out
 
 
 def remove_short_runs(flags: np.ndarray, min_run: int) -> np.ndarray:
