@@ -69,6 +69,16 @@ def hinge_angles(body_quat: np.ndarray) -> np.ndarray:
     return R.quat_to_euler(loc, "XYZ").reshape(loc.shape[0], -1)
 
 
+def hinge_angles_from_smpl(pose: np.ndarray, model_type: str) -> np.ndarray:
+    """The 153 hinge angles (T, 153) rad straight from SMPL-H/SMPL-X local axis-angles ``pose`` (T, J, 3): the
+    humanoid's local rotation of body k is ``U exp(aa_j) U^-1`` (``interprior.body_models.humanoid``), i.e. the
+    SMPL axis-angle with its axes permuted by ``yup_to_zup`` — no quaternion products needed."""
+    from interprior.body_models.skeleton import TO_INTERMIMIC, yup_to_zup
+
+    exp = yup_to_zup(np.asarray(pose, dtype=np.float64)[:, TO_INTERMIMIC[model_type][1:]])
+    return R.quat_to_euler(R.axis_angle_to_quat(exp), "XYZ").reshape(exp.shape[0], -1)
+
+
 def hinge_to_local_quats(dof_pos: np.ndarray) -> np.ndarray:
     """Inverse of :func:`hinge_angles`: (T, 153) rad -> local rotations (T, 51, 4) wxyz."""
     dof = np.asarray(dof_pos, dtype=np.float64)
@@ -109,6 +119,7 @@ def make_sequence(
     smpl_trans: np.ndarray | None = None,
     betas: np.ndarray | None = None,
     contact: ContactTrack | None = None,
+    dof_pos: np.ndarray | None = None,
 ) -> Sequence:
     """One canonical sequence at ``meta.fps`` from humanoid world poses (T, 52, 3) m / (T, 52, 4) wxyz and the
     object's canonical pose (T, 3) m / (T, 4) wxyz; SMPL parameters are kept as given (T, J, 3) / (T, 3) / (S,)."""
@@ -123,7 +134,8 @@ def make_sequence(
     human = HumanTrack(
         root_pos=pos32[:, 0].copy(), root_quat=quat32[:, 0].copy(), body_pos=pos32, body_quat=quat32,
         body_lin_vel=R.linear_velocity(pos32, fps), body_ang_vel=R.angular_velocity(quat32, fps),
-        dof_pos=hinge_angles(body_quat).astype(np.float32) if STORE_DOF_POS else None,
+        dof_pos=None if not STORE_DOF_POS else np.asarray(
+            hinge_angles(body_quat) if dof_pos is None else dof_pos, dtype=np.float32),
         betas=None if betas is None else np.asarray(betas, dtype=np.float32),
         smpl_pose=None if smpl_pose is None else np.asarray(smpl_pose, dtype=np.float32),
         smpl_trans=None if smpl_trans is None else np.asarray(smpl_trans, dtype=np.float32),

@@ -14,7 +14,7 @@ from interprior.body_models.skeleton import INTERMIMIC_BODY_NAMES
 from interprior.geometry import rotations as R
 from interprior.reference.schema import ObjectMesh, Sequence, SequenceMeta
 
-from .assemble import heading_transform, make_sequence, rigid_transform
+from .assemble import heading_transform, hinge_angles_from_smpl, make_sequence, rigid_transform
 from .body import humanoid_bodies, load_model, transform_params, vertex_min_z
 from .common import ConvertOptions, joint_floor_height, object_min_z
 
@@ -82,5 +82,8 @@ def smpl_sequence(
     extra["skeleton_kind"] = skeleton_kind
     extra["smpl_model"] = model_type
     meta.extra = extra
+    hand_mean = bm.hand_mean()
+    flat = hand_mean is None or not np.any(hand_mean)  # else the model adds a mean hand: use the body rotations
     return make_sequence(sequence_id, meta, body_pos, body_quat, pos_o, quat_o,
-                         smpl_pose=pose_f, smpl_trans=trans_f, betas=betas)
+                         smpl_pose=pose_f, smpl_trans=trans_f, betas=betas,
+                         dof_pos=hinge_angles_from_smpl(pose_f, model_type) if flat else None)

@@ -54,6 +54,7 @@ def test_missing_body_model_is_a_clear_error(tmp_path):
     write_interact(tmp_path, "behave", num_sequences=1, num_frames=10)
     empty = tmp_path / "models"
     (empty / "smplh").mkdir(parents=True)
+    (empty / "smplh" / "SMPLH_FEMALE.npz").write_bytes(b"only the other gender is here")
     out = tmp_path / "c.h5"
     res = runner.invoke(app, ["convert", "interact", str(tmp_path / "behave"), "--out", str(out),
                               "--body-models", str(empty)])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from interprior.datasets import interact
+from interprior.datasets.assemble import hinge_to_local_quats, local_quats
 from interprior.datasets.common import ConvertOptions, posed_vertices
 from interprior.datasets.fixtures.interact import write_interact
 
@@ -29,6 +30,9 @@ def test_recovers_ground_truth(tmp_path, dataset, joints):
         body_pos, body_quat = gt.bodies()
         assert np.abs(seq.human.body_pos - body_pos).max() < 1e-5  # y-up -> z-up, floor kept at 0
         assert np.max(R.quat_angle_between(seq.human.body_quat.astype(np.float64), body_quat)) < 1e-5
+        # hinge angles (taken from the SMPL pose) = intrinsic XYZ Euler of the bodies' local rotations
+        loc = hinge_to_local_quats(seq.human.dof_pos)
+        assert np.max(R.quat_angle_between(loc, local_quats(body_quat))) < 1e-5
         world = posed_vertices(conv.objects[f"interact_{dataset}:boxmedium"], seq.object.pos.astype(np.float64),
                                seq.object.quat.astype(np.float64))  # fmt: skip
         assert np.abs(world - gt.world_vertices()).max() < 1e-5
