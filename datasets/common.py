@@ -372,9 +372,3 @@ def object_id(dataset: str, name: str) -> str:
     """The corpus-wide id of a source object: ``<dataset>:<name>`` (meshes of one physical object differ between
     sources — raw OMOMO scan vs InterAct's processed mesh — so ids never collide when corpora are merged)."""
     return f"{dataset}:{name}"
-
-
-def sanitize_key(text: str) -> str:
-    """A file-name-safe version of a task key."""
-    out = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)
-    return out.strip("._") or "item"
