@@ -153,8 +153,7 @@ def convert_sequence(seq: dict, path: Path, options: ConvertOptions, *, root: Pa
     pose[:, 1:22] = pose_body.reshape(T, 21, 3)
     rest, kind = rest_joints("smplx", gender, betas, options.body_models_dir)
     if kind == "mean_shape":  # the subject's own pelvis and body offsets are in the file
-        rest = _rest_from_offsets(seq, path, where, rest, -t2j)
-        kind = "omomo_rest_offsets"
+        rest, kind = _rest_from_offsets(seq, path, where, rest, -t2j, notes)
     text = None
     tfile = root / "omomo_text_anno_json_data" / f"{name}.json"
     if tfile.is_file():
@@ -168,17 +167,29 @@ def convert_sequence(seq: dict, path: Path, options: ConvertOptions, *, root: Pa
     return Converted(sequences=[seq_out], objects={mesh.object_id: mesh}, notes=notes)
 
 
-def _rest_from_offsets(seq: dict, path: Path, where: str, rest: np.ndarray, j0: np.ndarray) -> np.ndarray:
+#: Plausibility window (m) of the parent->child offsets along SMPL's -y (down) for hips->knees and knees->ankles.
+_LEG_DOWN_M = (0.25, 0.55)
+
+
+def _rest_from_offsets(seq: dict, path: Path, where: str, rest: np.ndarray, j0: np.ndarray,
+                       notes: list[str]) -> tuple[np.ndarray, str]:
     """SMPL-X rest joints with the subject's pelvis ``J0 = -trans2joint`` and body offsets from ``rest_offsets``
-    (rows 1-21: joint minus parent, SMPL canonical frame); hands and face keep the mean-shape offsets."""
+    (rows 1-21: joint minus parent, SMPL canonical frame, y-up); hands and face keep the mean-shape offsets.
+    Offsets whose thigh/shin segments do not point down by a human length are not trusted (mean shape kept)."""
     out = SK.positions_to_offsets(rest, SK.SMPLX_PARENTS)
     out[0] = j0
+    kind = "omomo_pelvis+mean_shape"
     if "rest_offsets" in seq:
         ro = as_array(seq["rest_offsets"], path, where + "rest_offsets", (None, 3))
         if ro.shape[0] not in (22, 24):
             raise InputError(path, where + "rest_offsets", f"expected (24, 3) or (22, 3), got {ro.shape}")
-        out[1:22] = ro[1:22]
-    return SK.offsets_to_positions(out, SK.SMPLX_PARENTS)
+        down = -ro[[4, 5, 7, 8], 1]  # knees (from hips) and ankles (from knees)
+        if np.all((down > _LEG_DOWN_M[0]) & (down < _LEG_DOWN_M[1])):
+            out[1:22] = ro[1:22]
+            kind = "omomo_rest_offsets"
+        else:
+            notes.append("rest_offsets do not look like SMPL canonical (y-up) offsets: mean-shape body kept")
+    return SK.offsets_to_positions(out, SK.SMPLX_PARENTS), kind
 
 
 def convert(item: SourceItem, options: ConvertOptions) -> Converted:

@@ -58,6 +58,7 @@ def test_recovers_ground_truth(omomo_tree):
         np.testing.assert_allclose(seq.human.smpl_trans, gt.trans, atol=1e-5)
         np.testing.assert_allclose(seq.human.smpl_pose[:, :22], gt.pose[:, :22], atol=1e-5)
         assert abs(seq.meta.extra["floor_shift_m"]) < 1e-6 and seq.fps == 30.0
+        assert seq.meta.extra["skeleton_kind"] == "omomo_rest_offsets"
         assert seq.meta.split == ("test" if seq.meta.subject in ("sub16", "sub17") else "train")
         assert seq.meta.embodiment == "smplx_humanoid" and seq.human.body_pos.shape[1] == 52
         if "mop" in seq.sequence_id:
