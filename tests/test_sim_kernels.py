@@ -240,3 +240,19 @@ def test_fast_heading_path_equals_quaternion_reference():
         torch.testing.assert_close(obs[k], ref[k], atol=1e-5, rtol=0)
     torch.testing.assert_close(obs["body_rot"], R.tan_norm(ref["body_quat"]), atol=1e-5, rtol=0)
     torch.testing.assert_close(obs["obj_rot"], R.tan_norm(ref["obj_quat"]), atol=1e-5, rtol=0)
+
+
+def test_goal_tokens_equal_flattened_encodings():
+    g = torch.Generator().manual_seed(6)
+    cur = HoiState.zeros((3,), 7)
+    goal = HoiState.zeros((3, 5), 7)
+    for s in (cur, goal):
+        for f in ("body_pos", "body_lin_vel", "obj_pos", "body_obj_vec", "body_obj_dist", "contact"):
+            getattr(s, f).copy_(torch.randn(getattr(s, f).shape, generator=g))
+        s.body_quat.copy_(R.quat_normalize(torch.randn(s.body_quat.shape, generator=g)))
+    masks = G.sample_masks(3, 5, 7, G.MaskConfig(0.5, 0.5, 0.5), g)
+    off = G.goal_offsets(torch.tensor([3, 50, 128]))
+    res = G.goal_residual(goal, cur)
+    masked, full = G.goal_tokens(res, masks, off)
+    torch.testing.assert_close(masked, G.flatten_goals(G.encode_residual(res, masks, off)))
+    torch.testing.assert_close(full, G.flatten_goals(G.encode_residual(res, G.task_masks("full", masks), off)))

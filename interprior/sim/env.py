@@ -79,15 +79,14 @@ def observation_and_goals(state: HoiState, goal_state: HoiState, mask_human, mas
                           offsets: torch.Tensor, task: str):
     """Pure kernel of one env step's policy input: x_t, masked goals (``task``) and fully revealed goals.
 
-    Returns ({"obs": (N, Dx), "goal": (N, G, F), "goal_full": (N, G, F)}, the masked goal dict).
+    Returns ({"obs": (N, Dx), "goal": (N, G, F), "goal_full": (N, G, F)}, (goal residual dict, task masks)).
     """
     x = flatten_observation(compute_observation(state))
     base = G.GoalMasks(mask_human, mask_interaction, mask_object)
     masks = G.task_masks(task, base, goal_state.contact[:, -1] > 0.5)
     res = G.goal_residual(goal_state, state)
-    enc = G.encode_residual(res, masks, offsets)
-    full = G.encode_residual(res, G.task_masks("full", masks), offsets)
-    return {"obs": x, "goal": G.flatten_goals(enc), "goal_full": G.flatten_goals(full)}, enc
+    goal, full = G.goal_tokens(res, masks, offsets)
+    return {"obs": x, "goal": goal, "goal_full": full}, (res, masks)
 
 
 def _maybe_compile(fn, enabled: bool):
@@ -229,7 +228,8 @@ class HoiVecEnv:
             parts.update(tr)
             rew = RW.expert_reward(tr["track"], r_energy, r_hand, term["any"], self.cfg.w_ter)
         elif kind == "post_training":
-            dist = G.masked_goal_distance(self._goal_enc)
+            res, masks = self._goal_enc
+            dist = G.masked_goal_distance(G.encode_residual(res, masks, G.goal_offsets(self.L, self.cfg.short_offsets)))
             r_goal = RW.sparse_goal_reward(dist, self.cfg.goal_threshold, self.cfg.r_succ)
             parts["goal"] = r_goal
             term = {**term, "any": term["fall"]}

@@ -199,6 +199,26 @@ def encode_goals(goal: HoiState, current: HoiState, masks: GoalMasks, offsets: t
     return encode_residual(goal_residual(goal, current), masks, offsets)
 
 
+def goal_tokens(d: dict[str, torch.Tensor], masks: GoalMasks, offsets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Masked and fully revealed goal tokens (N, G, F) from one residual, in :func:`flatten_goals` layout.
+
+    Builds the full token once and multiplies it by a per-feature mask (each body's bit repeated over its
+    features; the mask columns carry the bits; the offset column is kept), which is cheaper than encoding and
+    flattening twice.  Equal to ``flatten_goals(encode_residual(d, masks, offsets))`` and to the same with
+    ``task_masks("full", masks)`` (tested).
+    """
+    n, g = offsets.shape
+    dt = d["human"].dtype
+    ones_b = torch.ones(n, g, d["human"].shape[2], dtype=dt)
+    full = torch.cat([d["human"].reshape(n, g, -1), d["object"], d["interaction"].reshape(n, g, -1), ones_b,
+                      torch.ones(n, g, 1, dtype=dt), ones_b, offsets.to(dt)[..., None]], dim=-1)
+    mh, mi, mo = (m.to(dt) for m in (masks.human, masks.interaction, masks.object))
+    mask = torch.cat([mh.repeat_interleave(HUMAN_FEATURES, dim=-1), mo[..., None].expand(n, g, OBJECT_FEATURES),
+                      mi.repeat_interleave(INTERACTION_FEATURES, dim=-1), mh, mo[..., None], mi,
+                      torch.ones(n, g, 1, dtype=dt)], dim=-1)
+    return full * mask, full
+
+
 def masked_goal_distance(goal_obs: dict[str, torch.Tensor], goal_index: int = -1) -> torch.Tensor:
     """L1 norm of the masked residual of one goal (default: the long-horizon L), (N,); 0 when all is hidden."""
     return (goal_obs["goal_human"][:, goal_index].abs().sum(dim=(-1, -2))

@@ -176,7 +176,8 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
         from interprior.assets_pipeline import add_object_body
 
         add_object_body(spec, obj, OBJECT_BODY, density=cfg.object_density, friction=cfg.object_friction, free=True)
-        sdf = sdf if sdf is not None else getattr(obj, "sdf", None)
+        if sdf is None and hasattr(obj, "load_sdf"):
+            sdf = obj.load_sdf()
         name = getattr(obj, "object_id", getattr(obj, "name", "object"))
     has_obj = obj is not None
     if has_obj:
