@@ -77,6 +77,8 @@ def discover(src: Path, options: ConvertOptions) -> list[SourceItem]:
                                     info={"root": str(src), "layout": "ground", "seq": f.stem}))
     if not items:
         raise InputError(src, None, "expected a HODome root with mocap/<Seq>/smplh/ or smplx/<Seq>.npz")
+    if options.split != "all":
+        raise InputError(src, "split", f"--split {options.split}: HODome has no official train/test split")
     return items  # HODome has no official split: every sequence is kept (split unset)
 
 

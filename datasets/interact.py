@@ -73,6 +73,9 @@ def discover(src: Path, options: ConvertOptions) -> list[SourceItem]:
         if cand.is_file():
             test_ids = {ln.strip() for ln in cand.read_text().splitlines() if ln.strip()}
             break
+    if test_ids is None and options.split != "all":
+        raise InputError(root, "split", f"--split {options.split}: no test_seq.txt next to {root} (InterAct's "
+                                        "held-out list), so the official split is unknown")  # fmt: skip
     items = []
     for d in seq_dirs:
         split = None if test_ids is None else ("test" if d.name in test_ids else "train")

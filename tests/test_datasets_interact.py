@@ -84,3 +84,11 @@ def test_unknown_dataset_folder_refused(tmp_path):
     with pytest.raises(InputError) as exc:
         interact.discover(tmp_path / "grab", ConvertOptions())
     assert "vtemp" in exc.value.reason
+
+
+def test_split_without_an_official_list_is_refused(tmp_path):
+    write_interact(tmp_path, "behave", num_sequences=1, num_frames=10)  # no test_seq.txt
+    with pytest.raises(InputError) as exc:
+        interact.discover(tmp_path / "behave", ConvertOptions(split="test"))
+    assert exc.value.field == "split"
+    assert len(interact.discover(tmp_path / "behave", ConvertOptions())) == 1
