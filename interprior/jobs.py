@@ -331,6 +331,12 @@ def run_job(
     if merge and shards:
         _merge(shards, out)
         merged = True
+    elif merge and not any(o.status == "failed" for o in ordered):  # nothing to convert: an empty, valid corpus
+        from interprior.reference.io import write_corpus
+        from interprior.reference.schema import Corpus
+
+        write_corpus(out, Corpus(attrs={"fps": 30.0}))
+        merged = True
     report = JobReport(out=str(out), outcomes=ordered, seconds=time.perf_counter() - t0, merged=merged)
     atomic_write_text(out.with_name(out.name + ".report.json"), json.dumps(report.to_dict(), indent=1))
     return report

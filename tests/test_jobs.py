@@ -120,6 +120,13 @@ def test_sigkill_loses_nothing_written_and_leaves_no_corrupt_file(tmp_path):
         assert len(ref.sequence_ids) == 16
 
 
+def test_no_tasks_gives_an_empty_valid_corpus(tmp_path):
+    report = run_job([], tmp_path / "e.h5", progress=False)
+    assert report.ok and report.merged
+    with open_reference(tmp_path / "e.h5") as ref:
+        assert ref.sequence_ids == []
+
+
 def test_duplicate_keys_and_bad_executor_refused(tmp_path):
     from interprior.errors import InputError
 
