@@ -56,7 +56,7 @@ def test_full_size_smplx_16_betas_matches_smplx(tmp_path):
     smplx = pytest.importorskip("smplx")
     from interprior.body_models import BodyModel, write_synthetic_model
 
-    write_synthetic_model(tmp_path, "smplx", "male", "npz")
+    write_synthetic_model(tmp_path, "smplx", "male", "npz", num_shape_dirs=400)
     model = smplx.create(str(tmp_path), model_type="smplx", gender="male", num_betas=16, use_pca=False)
     bm = BodyModel.load("smplx", "male", tmp_path, num_betas=16)
     assert bm.num_betas == 16
