@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from interprior.train.config import ExpertConfig, apply_overrides
 from interprior.train.expert import ExpertTrainer, checkpoint_paths, load_checkpoint
 

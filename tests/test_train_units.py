@@ -6,12 +6,12 @@ import math
 
 import pytest
 import torch
+from interprior.train.config import ExpertConfig, apply_overrides, build_env_config
+from interprior.train.ppo import bounds_loss, build_ppo
 from tensordict import TensorDict
 
 from interprior.errors import InputError
 from interprior.policies.expert import ExpertActor, ExpertCritic
-from interprior.train.config import ExpertConfig, apply_overrides, build_env_config
-from interprior.train.ppo import bounds_loss, build_ppo
 
 
 @pytest.fixture(autouse=True, scope="module")

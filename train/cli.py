@@ -24,11 +24,11 @@ def register(app: typer.Typer) -> None:
         sequence: list[str] = typer.Option(None, "--sequence", help="Train on these sequence ids only."),
     ) -> None:
         """Stage I: train the full-reference imitation expert with PPO (paper Sec. 3.2, Table B)."""
+        from interprior.train.config import ExpertConfig
+        from interprior.train.expert import train_expert
         from rich.console import Console
 
         from interprior.errors import InputError
-        from interprior.train.config import ExpertConfig
-        from interprior.train.expert import train_expert
 
         try:
             saved = out / "config.json"
@@ -66,8 +66,9 @@ def register(app: typer.Typer) -> None:
         render: bool = typer.Option(True, "--render/--no-render", help="PNG of a rollout next to its reference."),
     ) -> None:
         """Full-reference tracking: success rate, E_h (hands excluded) and E_o per sequence and overall."""
-        from interprior.errors import InputError
         from interprior.train.evaluate import evaluate_expert
+
+        from interprior.errors import InputError
 
         try:
             evaluate_expert(run, corpus, repeats=repeats, out=out, render=render)

@@ -74,7 +74,7 @@ class ExpertConfig:
     seed: int = 0
     torch_threads: int = 1  # torch beside busy simulator threads: 1 (measurements.md §6)
     sim_threads: int = 0  # simulator threads (0 = all CPUs)
-    action_scale: float = 1.0  # rad per unit action (exp-map angle for the humanoid; G1: x 0.25 effort/kp)
+    action_scale: float | None = None  # None: 1.5 rad per unit exp-map (humanoid), x 1 of 0.25 effort/kp (G1)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     env: dict = field(default_factory=dict)  # overrides of interprior.sim.env.EnvConfig (nested dicts)

@@ -83,14 +83,14 @@ def _start_at_first_frames(env, seq_index: torch.Tensor) -> None:
 def evaluate_expert(run_dir: str | Path, corpus: str | Path, repeats: int = 1, out: str | Path | None = None,
                     render: bool = True, console=None) -> dict:
     """Evaluate the newest checkpoint of ``run_dir`` on the sequences of ``corpus`` (see module doc)."""
+    from interprior.train.expert import build_expert_env, load_checkpoint
+    from interprior.train.ppo import autocast
     from rich.console import Console
     from rich.table import Table
 
     from interprior.atomic import atomic_write_text
     from interprior.errors import InputError
     from interprior.reference.io import open_reference
-    from interprior.train.expert import build_expert_env, load_checkpoint
-    from interprior.train.ppo import autocast
 
     console = console or Console()
     state, ckpt = load_checkpoint(run_dir)

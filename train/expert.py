@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
 from interprior.train.config import ExpertConfig, build_env_config
 from interprior.train.ddp import DistInfo, any_rank
 
@@ -52,10 +51,11 @@ def load_checkpoint(run_dir: str | Path) -> tuple[dict, Path] | tuple[None, None
 
 def build_expert_env(cfg: ExpertConfig, num_envs: int | None = None, env_overrides: dict | None = None, seed: int = 0):
     """(HoiVecEnv, rsl_rl VecEnv adapter, RunReferences) of a run; ``env_overrides`` on top of ``cfg.env``."""
-    from interprior.sim.env import HoiVecEnv
-    from interprior.sim.rsl_rl import RslRlVecEnv
     from interprior.train.config import apply_overrides
     from interprior.train.references import build_run_scene, load_run_references, make_action_map
+
+    from interprior.sim.env import HoiVecEnv
+    from interprior.sim.rsl_rl import RslRlVecEnv
 
     refs = load_run_references(cfg.corpus, cfg.embodiment, cfg.sequences)
     scene, lib = build_run_scene(refs)
@@ -103,9 +103,8 @@ class ExpertTrainer:
     """One Stage I run (see module doc).  ``dist`` from :func:`interprior.train.ddp.init_distributed`."""
 
     def __init__(self, cfg: ExpertConfig, resume: bool = False, dist: DistInfo | None = None, console=None):
-        from rich.console import Console
-
         from interprior.train.ppo import build_ppo
+        from rich.console import Console
 
         self.dist = dist or DistInfo()
         torch.set_num_threads(max(1, int(cfg.torch_threads)))

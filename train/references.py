@@ -102,13 +102,18 @@ def build_run_scene(refs: RunReferences):
     return scene, lib
 
 
-def make_action_map(scene, embodiment: str, action_scale: float = 1.0):
-    """Policy actions -> PD targets.  Humanoid: one exp-map per joint, ``action_scale`` rad per unit (targets about
-    the rest pose).  G1: ``stand + action_scale * 0.25 * effort / kp * a`` rad per joint (mjlab/BeyondMimic)."""
+HUMANOID_ACTION_SCALE = 1.5  # rad per unit: with the bounds loss at |a| <= 1.1, targets up to ~1.65 rad per joint
+
+
+def make_action_map(scene, embodiment: str, action_scale: float | None = None):
+    """Policy actions -> PD targets.  Humanoid: one exp-map per joint, ``action_scale`` rad per unit (default 1.5;
+    targets about the rest pose, as InterMimic's absolute exp-map targets).  G1: ``stand + action_scale * 0.25 *
+    effort / kp * a`` rad per joint (mjlab/BeyondMimic; default x 1)."""
     from interprior.sim.control import action_map_for
 
     if not embodiment.startswith("g1"):
-        return action_map_for(scene, "expmap", scale=action_scale)
+        return action_map_for(scene, "expmap", scale=HUMANOID_ACTION_SCALE if action_scale is None else action_scale)
+    action_scale = 1.0 if action_scale is None else action_scale
     from interprior.embodiments import g1_constants as C
 
     m = scene.model

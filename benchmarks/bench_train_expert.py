@@ -1,0 +1,135 @@
+"""Acceptance benchmark of Stage I (NOT run in CI): train the InterMimic+ expert on ONE converted real sequence.
+
+The real InterMimic fixture ``OMOMO_new/sub2_largetable_000.pt`` (153 frames, a person carrying a table) is
+converted with ``interprior.datasets.intermimic`` into a reference file, then the expert trains for ``--minutes``
+(default 60) on this machine's cores.  The untrained policy is measured first (full-reference evaluation of the
+initial weights + the first PPO iteration's rollout), the trained one at the end, and the table compares:
+
+* mean episode length (control steps) and tracking reward r_track per step under training conditions (RSI noise,
+  impulses, dynamics randomisation): first iteration (= untrained policy) vs the last 10% of iterations;
+* full-reference evaluation (no noise, deterministic actions): success rate, tracked frames, E_h, E_o;
+* throughput: env-steps/s over the whole iteration, collection-only env-steps/s, PPO update seconds (the load
+  average is recorded too: other jobs on the same 2 cores slow both down).
+
+Writes ``benchmarks/results/train_expert.json``, the learning curves PNG and the rollout render under the run
+folder.  Usage: ``python benchmarks/bench_train_expert.py [--minutes 60] [--envs 128] [--out runs/bench_expert]``.
+Settings that differ from Table B are printed (the learning rate: Table B's 2e-5 is tuned for 4,096 envs x 32 steps
+= 131k samples per iteration; with 128 envs on 2 cores a one-hour run makes ~1000x fewer samples than one
+InterMimic day, so fewer epochs and a larger step are used).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+FIXTURE = REPO / ".." / "shared" / "fixtures" / "intermimic"
+
+
+def convert_fixture(out: Path, name: str = "OMOMO_new/sub2_largetable_000.pt") -> Path:
+    from interprior.datasets.common import ConvertOptions
+    from interprior.datasets.intermimic import convert_tensor, load_tensor
+
+    from interprior.embodiments import get_embodiment
+    from interprior.reference import schema as S
+    from interprior.reference.io import write_corpus
+
+    src = (FIXTURE / name).resolve()
+    obj = src.stem.split("_")[-2]
+    mesh = (FIXTURE / "assets" / "objects" / obj / f"{obj}.obj").resolve()
+    conv = convert_tensor(load_tensor(src), src, ConvertOptions(), mesh, sequence_id=src.stem)
+    seq = conv.sequences[0]
+    seq.meta.embodiment = "smplx_humanoid"
+    corpus = S.Corpus(embodiments={"smplx_humanoid": get_embodiment("smplx_humanoid").to_reference()},
+                      objects=conv.objects, sequences={seq.sequence_id: seq}, attrs={"fps": 30.0})
+    return write_corpus(out, corpus)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--envs", type=int, default=128)
+    ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--epochs", type=int, default=3, help="PPO epochs per iteration (InterMimic: 6)")
+    ap.add_argument("--out", default=str(REPO / "runs" / "bench_expert"))
+    ap.add_argument("--sequence", default="OMOMO_new/sub2_largetable_000.pt")
+    args = ap.parse_args()
+
+    from interprior.train.config import ExpertConfig, apply_overrides
+    from interprior.train.evaluate import evaluate_expert
+    from interprior.train.expert import ExpertTrainer
+    from rich.console import Console
+    from rich.table import Table
+
+    from interprior.atomic import atomic_write_text
+
+    console = Console()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    corpus = convert_fixture(out / "corpus.h5", args.sequence)
+    cfg = apply_overrides(ExpertConfig(), {"corpus": str(corpus), "out": str(out / "run"), "num_envs": args.envs,
+                                           "max_iterations": 100000, "max_minutes": args.minutes,
+                                           "save_interval": 10,
+                                           "ppo": {"learning_rate": args.lr, "num_learning_epochs": args.epochs}})
+    console.print(f"[bold]bench_train_expert[/]: {args.sequence}, {args.envs} envs, {args.minutes:g} min; "
+                  f"changed from Table B / InterMimic: learning_rate {args.lr:g} (2e-5), epochs {args.epochs} (6)")
+    tr = ExpertTrainer(cfg, console=console)
+    tr.save()  # iteration 0 = the untrained policy
+    untrained = evaluate_expert(cfg.out, corpus, out=out / "eval_untrained", render=False, console=console)
+    t0 = time.perf_counter()
+    summary = tr.train()
+    wall = time.perf_counter() - t0
+    trained = evaluate_expert(cfg.out, corpus, out=out / "eval_trained", console=console)
+    hist = tr.history
+    tail = hist[-max(1, len(hist) // 10):]
+
+    def mean(rows, key):
+        v = np.array([r.get(key, math.nan) for r in rows], dtype=float)
+        return float(np.nanmean(v)) if np.isfinite(v).any() else math.nan
+
+    first = hist[0]
+    res = {
+        "sequence": args.sequence, "envs": args.envs, "minutes": wall / 60, "iterations": summary["iterations"],
+        "env_steps": summary["env_steps"], "learning_rate": args.lr, "epochs": args.epochs,
+        "load_average_at_end": __import__("os").getloadavg()[0],
+        "train_episode_length": {"untrained": first["episode_length"], "trained": mean(tail, "episode_length")},
+        "train_track_reward": {"untrained": first["track"], "trained": mean(tail, "track")},
+        "train_reward": {"untrained": first["reward"], "trained": mean(tail, "reward")},
+        "eval_untrained": untrained["overall"], "eval_trained": trained["overall"],
+        "eval_tracked_frames": {"untrained": untrained["per_sequence"][0]["tracked_frames"],
+                                "trained": trained["per_sequence"][0]["tracked_frames"]},
+        "env_steps_per_s": mean(hist, "steps_per_s"), "collect_env_steps_per_s": mean(hist, "collect_steps_per_s"),
+        "update_s": mean(hist, "update_s"), "collect_s": mean(hist, "collect_s"),
+        "learning_curves": str(Path(cfg.out) / "learning_curves.png"), "render": trained.get("render"),
+    }
+    table = Table(title="Stage I expert: untrained vs trained", title_justify="left")
+    for c in ("metric", "untrained", "trained"):
+        table.add_column(c, justify="left" if c == "metric" else "right")
+    rows = [("episode length (train conditions, steps)", *res["train_episode_length"].values()),
+            ("r_track per step (train conditions)", *res["train_track_reward"].values()),
+            ("reward per step (train conditions)", *res["train_reward"].values()),
+            ("eval tracked frames (of 152)", *res["eval_tracked_frames"].values()),
+            ("eval success rate", untrained["overall"]["success_rate"], trained["overall"]["success_rate"]),
+            ("eval E_h (m)", untrained["overall"]["E_h_m"], trained["overall"]["E_h_m"]),
+            ("eval E_o (m)", untrained["overall"]["E_o_m"], trained["overall"]["E_o_m"])]
+    for name, a, b in rows:
+        table.add_row(name, f"{a:.3f}", f"{b:.3f}")
+    console.print(table)
+    console.print(f"{res['iterations']} iterations, {res['env_steps']:,} env-steps in {res['minutes']:.1f} min: "
+                  f"{res['env_steps_per_s']:,.0f} env-steps/s overall, {res['collect_env_steps_per_s']:,.0f} while "
+                  f"collecting; PPO update {res['update_s']:.2f} s / iteration ({args.envs * cfg.ppo.horizon} samples "
+                  f"x {cfg.ppo.num_learning_epochs} epochs, bf16)")
+    dest = REPO / "benchmarks" / "results" / "train_expert.json"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(dest, json.dumps(res, indent=1))
+    console.print(f"wrote {dest}")
+
+
+if __name__ == "__main__":
+    main()
