@@ -20,24 +20,29 @@ the longest axis).  Needs ``../shared/fixtures``.  Prints a rich table, writes `
 
 from __future__ import annotations
 
-import argparse
-import json
-import platform
-import time
-import warnings
-from pathlib import Path
+import os
 
-import numpy as np
-import torch
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one core, numpy included
+    os.environ.setdefault(_v, "1")
 
-from interprior.atomic import atomic_write_text
-from interprior.features.body_surface import surface_from_mjmodel
-from interprior.features.compare import disagreement_summary, label_agreement
-from interprior.features.compute import compute_contacts, grid_geometry, mesh_geometry
-from interprior.features.distances import body_object_distances
-from interprior.features.geometry import surface_for_embodiment
-from interprior.features.labels import ContactConfig, body_contact_labels
-from interprior.reference import schema as S
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from interprior.atomic import atomic_write_text  # noqa: E402
+from interprior.features.body_surface import surface_from_mjmodel  # noqa: E402
+from interprior.features.compare import disagreement_summary, label_agreement  # noqa: E402
+from interprior.features.compute import compute_contacts, grid_geometry, mesh_geometry  # noqa: E402
+from interprior.features.distances import body_object_distances  # noqa: E402
+from interprior.features.geometry import surface_for_embodiment  # noqa: E402
+from interprior.features.labels import ContactConfig, body_contact_labels  # noqa: E402
+from interprior.reference import schema as S  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = (ROOT / ".." / "shared" / "fixtures" / "intermimic").resolve()
@@ -157,6 +162,7 @@ def main() -> None:
             near = np.abs(cm.signed_distance) < 0.15
             out["grid_accuracy"].setdefault(sname, {})[f] = {
                 "abs_err_near_p50_mm": round(float(np.median(err[near])) * 1e3, 3) if near.any() else None,
+                "abs_err_near_p99_mm": round(float(np.quantile(err[near], 0.99)) * 1e3, 2) if near.any() else None,
                 "abs_err_near_max_mm": round(float(err[near].max()) * 1e3, 2) if near.any() else None,
                 "label_agreement_grid_vs_mesh": round(float((cg.body == cm.body).mean()), 4),
             }
@@ -188,7 +194,7 @@ def main() -> None:
                   f"{r['mesh_distance_fps_per_core']:,}", f"{r['mesh_over_grid_cost']}x")
     con.print(t)
     t = Table(title="agreement with InterMimic contact_human where theirs is +-1 (exact mesh path)")
-    for c in ("body geometry", "file", "agree", "on +1", "on -1", "n", "object", "2/3/4 cm", "grid err p50/max mm"):
+    for c in ("body geometry", "file", "agree", "on +1", "on -1", "n", "object", "2/3/4 cm", "grid err p50/p99/max mm"):
         t.add_column(c, justify="right")
     for sname, per in out["agreement"].items():
         for f, a in per.items():
@@ -200,7 +206,7 @@ def main() -> None:
             ga = out["grid_accuracy"][sname][f]
             t.add_row(sname, f, f"{a['agreement']:.3f}", f"{a['agreement_pos']:.3f}", f"{a['agreement_neg']:.3f}",
                       str(a["n"]), f"{a['object_agreement']:.3f}", "/".join(f"{v:.2f}" for v in s.values()),
-                      f"{ga['abs_err_near_p50_mm']}/{ga['abs_err_near_max_mm']}")
+                      f"{ga['abs_err_near_p50_mm']}/{ga['abs_err_near_p99_mm']}/{ga['abs_err_near_max_mm']}")
     con.print(t)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(RESULTS, json.dumps(out, indent=1))
