@@ -67,3 +67,24 @@ def test_missing_body_model_is_a_clear_error(tmp_path):
 def test_bad_source_folder_exits_2(tmp_path):
     res = runner.invoke(app, ["convert", "behave", str(tmp_path), "--out", str(tmp_path / "x.h5")])
     assert res.exit_code == 2 and "sequences" in res.output
+
+
+def test_corpora_of_different_sources_merge_and_validate(tmp_path):
+    """All sources land on one embodiment with dataset-qualified object ids, so their corpora merge."""
+    from interprior.datasets.cli import convert_dataset
+    from interprior.datasets.fixtures.omomo import write_omomo
+
+    from interprior.reference.io import merge_references
+    from interprior.reference.validate import validate_file
+
+    write_interact(tmp_path / "ia", "omomo", num_sequences=1, num_frames=20)
+    write_omomo(tmp_path / "om", num_train=1, num_test=0, num_frames=20, with_mop=False)
+    a = convert_dataset("interact", tmp_path / "ia" / "omomo", tmp_path / "a.h5", progress=False)
+    b = convert_dataset("omomo", tmp_path / "om", tmp_path / "b.h5", jobs=2, progress=False)
+    assert a.ok and b.ok
+    merge_references([tmp_path / "a.h5", tmp_path / "b.h5"], tmp_path / "all.h5")
+    with open_reference(tmp_path / "all.h5") as ref:
+        assert len(ref.sequence_ids) == 2 and list(ref.embodiments) == ["smplx_humanoid"]
+        # OMOMO's raw mesh is scaled by obj_scale = 1.25 (the fixture's quirk), hence its scale-qualified id
+        assert set(ref.objects) == {"interact_omomo:boxmedium", "omomo:largebox@scale1.25"}
+    assert validate_file(tmp_path / "all.h5").ok
