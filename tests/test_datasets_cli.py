@@ -88,3 +88,18 @@ def test_corpora_of_different_sources_merge_and_validate(tmp_path):
         # OMOMO's raw mesh is scaled by obj_scale = 1.25 (the fixture's quirk), hence its scale-qualified id
         assert set(ref.objects) == {"interact_omomo:boxmedium", "omomo:largebox@scale1.25"}
     assert validate_file(tmp_path / "all.h5").ok
+
+
+def test_demo_stage_round_trips_the_procedural_clip(tmp_path):
+    from interprior.datasets.demo import stage_convert
+    from rich.console import Console
+
+    from interprior import demo
+
+    assert "interprior.datasets.demo:stage_convert" in demo.STAGES
+    ctx = demo.DemoContext(config=demo.DemoConfig(out=str(tmp_path)), out=tmp_path, console=Console(quiet=True))
+    msg = stage_convert(ctx)
+    assert "frames" in msg and ctx.artifacts["converted_interact"].is_file()
+    assert (tmp_path / "interact_source" / "behave" / "sequences" / "Date01_Sub01_demo_lift" / "human.npz").is_file()
+    res = ctx.results["convert"]
+    assert res["max_body_error_m"] < 1e-4 and res["max_object_error_m"] < 1e-4 and res["frames"] > 100
