@@ -190,30 +190,28 @@ def compute_corpus_features(
                                   "assets": str(assets_dir) if assets_dir else None, **asdict(cfg)},
                                  indent=1, sort_keys=True))  # fmt: skip
 
-    with open_reference(path) as rf:
-        ids = rf.sequence_ids
+    surfaces, geometries, pending = dict(surfaces or {}), {}, []
+    with open_reference(path) as rf:  # first pass: 1-frame windows (metadata + contact attrs), geometry
         embodiments = rf.embodiments
         objects = rf.objects
-    surfaces, geometries, pending = dict(surfaces or {}), {}, []
-    for sid in ids:
-        try:
-            with open_reference(path) as rf:
-                seq = rf.read_sequence(sid)
-            if not force and _is_done(seq.contact, digest):
-                report.skipped.append(sid)
-                continue
-            emb, oid = seq.meta.embodiment, seq.meta.object_id
-            if emb not in surfaces:
-                names = embodiments[emb].body_names if emb in embodiments else None
-                surfaces[emb] = surface_for_embodiment(emb, names, cfg.surface_spacing, cfg.surface_max_points)
-            if oid not in geometries:
-                if oid not in objects:
-                    raise InputError(path, f"sequences/{sid}.object_id", f"object {oid!r} is not in /objects")
-                geometries[oid] = object_geometry(objects[oid], assets_dir, cfg.backend)
-                report.backends[oid] = geometries[oid].kind
-            pending.append(sid)
-        except Exception as exc:  # noqa: BLE001 - one bad sequence never stops the batch
-            report.failed.append(_error(path, sid, exc))
+        for sid in rf.sequence_ids:
+            try:
+                head = rf.read_window(sid, 0, 1)
+                if not force and _is_done(head.contact, digest):
+                    report.skipped.append(sid)
+                    continue
+                emb, oid = head.meta.embodiment, head.meta.object_id
+                if emb not in surfaces:
+                    names = embodiments[emb].body_names if emb in embodiments else None
+                    surfaces[emb] = surface_for_embodiment(emb, names, cfg.surface_spacing, cfg.surface_max_points)
+                if oid not in geometries:
+                    if oid not in objects:
+                        raise InputError(path, f"sequences/{sid}.object_id", f"object {oid!r} is not in /objects")
+                    geometries[oid] = object_geometry(objects[oid], assets_dir, cfg.backend)
+                    report.backends[oid] = geometries[oid].kind
+                pending.append(sid)
+            except Exception as exc:  # noqa: BLE001 - one bad sequence never stops the batch
+                report.failed.append(_error(path, sid, exc))
 
     def write(seq, track) -> None:
         arrays, attrs = _arrays(seq, track, digest)
