@@ -87,8 +87,8 @@ def test_missing_gender_names_the_folder(synth_dir, tmp_path):
     with pytest.raises(InputError, match="no model file") as e:
         BodyModel.load("smplx", "male", synth_dir)  # only the female SMPL-X file exists
     assert str(synth_dir) in str(e.value)
-    with pytest.warns(MeanShapeWarning, match="none under"):  # a folder without any SMPL-X file -> mean shape
-        assert BodyModel.load("smplx", "male", tmp_path).skeleton_kind == "mean_shape"
+    with pytest.raises(InputError, match="mean-shape"):  # an explicit folder without the type is an error too
+        BodyModel.load("smplx", "male", tmp_path)
 
 
 def test_amass_layout_without_hand_keys(synth_dir, tmp_path):

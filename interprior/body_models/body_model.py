@@ -77,22 +77,23 @@ class BodyModel:
              num_pca_comps: int = 6) -> BodyModel:
         """Load from ``body_models_dir`` (or ``$INTERPRIOR_BODY_MODELS``); without files: the mean-shape skeleton.
 
-        A folder without any file of ``model_type`` also falls back to the mean shape (with the warning); a folder
-        that has the type but not the requested gender raises InputError naming the expected path.
+        A folder given explicitly but lacking the requested (type, gender) raises InputError naming the expected
+        path (a wrong folder is a mistake, not a reason to silently lose the subject's shape).
         """
         root = resolve_body_models_dir(body_models_dir)
-        path = None if root is None else find_model_file(root, model_type, gender)
-        if path is None and root is not None and any(find_model_file(root, model_type, g) for g in GENDERS):
-            raise InputError(root, f"{model_type}/{gender}",
-                             "no model file for this gender (expected e.g. "
-                             f"{root / model_type / (model_type.upper() + '_' + gender.upper() + '.npz')})")
-        if path is None:
-            where = "--body-models / $INTERPRIOR_BODY_MODELS unset" if root is None else f"none under {root}"
-            warnings.warn(f"no {model_type} model files ({where}): using the beta = 0 mean-shape {model_type} "
-                          "skeleton (skeleton_kind='mean_shape'); subject betas are ignored, hands have no MANO "
-                          "mean (flat) and vertices are unavailable", MeanShapeWarning, stacklevel=2)
+        if root is None:
+            warnings.warn(f"no body-model files (--body-models / $INTERPRIOR_BODY_MODELS unset): using the beta = 0 "
+                          f"mean-shape {model_type} skeleton (skeleton_kind='mean_shape'); subject betas are ignored, "
+                          "hands have no MANO mean (flat) and vertices are unavailable", MeanShapeWarning,
+                          stacklevel=2)
             return cls(model_type, gender, num_betas=num_betas, flat_hand_mean=flat_hand_mean, use_pca=use_pca,
                        num_pca_comps=num_pca_comps)
+        path = find_model_file(root, model_type, gender)
+        if path is None:
+            raise InputError(root, f"{model_type}/{gender}",
+                             "no model file found (expected e.g. "
+                             f"{root / model_type / (model_type.upper() + '_' + gender.upper() + '.npz')}); "
+                             "omit --body-models to use the beta = 0 mean-shape skeleton")
         raw = read_model_arrays(path)
         arrays = _trim_arrays(raw, path, model_type, num_betas, num_pca_comps, use_pca)
         return cls(model_type, gender, arrays=arrays, source=path, num_betas=num_betas,
