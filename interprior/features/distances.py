@@ -1,17 +1,18 @@
 """Per-body signed distances and nearest-surface vectors, batched over frames x bodies.
 
-The kernel (:func:`body_object_distances`) moves every body surface sample into the **object frame** with
-one fused rigid transform per (frame, body), asks a *distance backend* for the signed distance and the
-vector to the nearest object-surface point of each sample, and reduces per body with a segment minimum:
+The kernel (:func:`body_object_distances`) moves every body sample into the **object frame** with one fused
+rigid transform per (frame, body), asks a *distance backend* for the signed distance of every sample, takes
+``sdf - radius`` (swept-sphere samples, see ``body_surface``) and reduces per body with a segment minimum;
+only the B minimising samples are queried again for their nearest-surface vector:
 
-* ``signed_distance (T, B)`` metres: min over the body's samples of the object's signed distance
-  (negative = the sample is inside the object, i.e. penetration);
-* ``nearest (T, B, 3)`` metres, **world** frame: from the arg-min sample to its nearest object-surface
-  point (``p + nearest`` is on the surface).
+* ``signed_distance (T, B)`` metres: min over the body's samples (negative = penetration depth);
+* ``nearest (T, B, 3)`` metres, **world** frame: from the body's closest (when penetrating, deepest) point to
+  the nearest object-surface point; its length is ``|signed_distance|``.
 
-Backends are callables ``points (N, 3) float32, object frame, metres -> (sd (N,), vec (N, 3))``:
+Backends are callables ``backend(points (N, 3) float32 object frame m, with_vector) -> (sd (N,), vec (N, 3)
+or None)``:
 
-* :func:`grid_backend` — trilinear lookup in the object's precomputed SDF grid
+* :class:`GridBackend` — trilinear lookup in the object's precomputed SDF grid
   (``interprior.geometry.sdf.query_sdf``), the fast path;
 * :class:`MeshBackend` — exact point-to-triangle distance with libigl (AABB tree), sign from the fast
   winding number (robust for the non-watertight scans these datasets ship); the fallback when no grid
