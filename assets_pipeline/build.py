@@ -192,9 +192,8 @@ def build_object_asset(mesh_path: str | Path, out_dir: str | Path, cfg: AssetCon
         with atomic_dir(folder) as tmp:
             _assemble(tmp, object_id, fixed, rep.to_dict(), hulls, hq.to_dict(), cfg, key, str(mesh_path), sha, T,
                       col, None)
-    for w in caught:  # re-emit once, after the asset is safely written
-        if not any(str(w.message).endswith(x) for x in rep.warnings):
-            warnings.warn(w.message, w.category, stacklevel=2)
+    for w in caught:  # re-emit once, after the asset is safely written (they are also in manifest.json)
+        warnings.warn(w.message, w.category, stacklevel=2)
     return ObjectAsset.open(folder)
 
 

@@ -57,7 +57,8 @@ def add_object_body(spec, asset: ObjectAsset, name: str, density: float = 200.0,
                       friction=[friction, 0.005, 0.0001], condim=3, density=0.0, rgba=[0.8, 0.5, 0.3, 0.0])
     if visual:
         vname = f"{name}_visual"
-        spec.add_mesh(name=vname, file=ref(asset.visual_mesh_path))
+        vm = spec.add_mesh(name=vname, file=ref(asset.visual_mesh_path))
+        vm.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # open scans have no valid volume
         body.add_geom(name=vname, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=vname, group=VISUAL_GROUP,
                       contype=0, conaffinity=0, density=0.0, rgba=[0.75, 0.7, 0.6, 1.0])
     return body

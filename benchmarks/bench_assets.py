@@ -130,7 +130,8 @@ def main() -> None:
             print(f"skip {name}: {MESHES[name]} missing")
             continue
         rows.append(bench_one(name, MESHES[name], not args.no_vhacd, args.compile))
-        print(json.dumps(rows[-1], default=str))
+        print(json.dumps(rows[-1], default=str), flush=True)
+        _write(rows)  # after every object: a long run interrupted still leaves its figures
     t = Table(title="object assets (2-core CPU; times in s, distances in mm)")
     for c in ("object", "faces", "CoACD hulls / Hd / vol / s", "V-HACD hulls / Hd / vol / s", "SDF128 s / max err vox",
               "thin-rule dims / s / max err vox", "query M pts/s (dist, +vec) / direct / x"):
@@ -146,10 +147,14 @@ def main() -> None:
                   f"{q['grid_dist_Mpts_s']:.1f}, {q['grid_dist_vec_Mpts_s']:.1f} / {q['direct_libigl_Mpts_s']:.2f} / "
                   f"{q['speedup']:.0f}")
     Console().print(t)
+    print(f"wrote {_write(rows)}")
+
+
+def _write(rows) -> Path:
     out = ROOT / "benchmarks" / "results" / "assets.json"
     atomic_write_text(out, json.dumps({"machine": platform.processor() or platform.machine(),
                                        "torch_threads": torch.get_num_threads(), "rows": rows}, indent=1, default=str))
-    print(f"wrote {out}")
+    return out
 
 
 if __name__ == "__main__":
