@@ -99,30 +99,40 @@ class Clock:
         self.wall, self.cpu = time.perf_counter() - self.w, time.process_time() - self.c
 
 
-def disk_windows(path: Path, n: int, rng) -> tuple[float, float]:
+def disk_windows(path: Path, n: int, rng, batch: int = 200) -> tuple[float, float, float]:
+    """Random windows through ``ReferenceFile.read_window``: overall wall rate, CPU rate, best batch (wall)."""
     with io.open_reference(path) as ref:
         ids = ref.sequence_ids
         lengths = np.array([ref.num_frames(i) for i in ids])
         picks = rng.integers(0, len(ids), n)
         starts = (rng.random(n) * (lengths[picks] - WINDOW + 1)).astype(int)
+        best = 0.0
         with Clock() as c:
-            for p, s in zip(picks.tolist(), starts.tolist(), strict=True):
-                ref.read_window(ids[p], s, WINDOW)
-        return n / c.wall, n / c.cpu
+            for k in range(0, n, batch):
+                t = time.perf_counter()
+                for p, s in zip(picks[k:k + batch].tolist(), starts[k:k + batch].tolist(), strict=True):
+                    ref.read_window(ids[p], s, WINDOW)
+                best = max(best, len(picks[k:k + batch]) / (time.perf_counter() - t))
+        return n / c.wall, n / c.cpu, best
 
 
-def memory_windows(mem: InMemoryCorpus, n: int, rng) -> tuple[float, float]:
+def memory_windows(mem: InMemoryCorpus, n: int, rng, batch: int = 10_000) -> tuple[float, float, float]:
+    """Zero-copy ``window`` views (overall and best batch of 10k) and ``gather`` batches of 256 (copies)."""
     picks = rng.integers(0, len(mem), n)
     starts = (rng.random(n) * (mem.lengths[picks] - WINDOW + 1)).astype(int)
-    t = time.perf_counter()
-    for p, s in zip(picks.tolist(), starts.tolist(), strict=True):
-        mem.window(p, s, WINDOW)
-    single = n / (time.perf_counter() - t)
+    best = 0.0
+    t0 = time.perf_counter()
+    for k in range(0, n, batch):
+        t = time.perf_counter()
+        for p, s in zip(picks[k:k + batch].tolist(), starts[k:k + batch].tolist(), strict=True):
+            mem.window(p, s, WINDOW)
+        best = max(best, len(picks[k:k + batch]) / (time.perf_counter() - t))
+    single = n / (time.perf_counter() - t0)
     t = time.perf_counter()
     for k in range(0, n, 256):
         mem.gather(picks[k:k + 256], starts[k:k + 256], WINDOW)
     batched = n / (time.perf_counter() - t)
-    return single, batched
+    return single, best, batched
 
 
 def bench_filter(corpus: S.Corpus, filt: str, tmp: Path, n_windows: int, raw: int, frames: int) -> dict:
@@ -130,24 +140,36 @@ def bench_filter(corpus: S.Corpus, filt: str, tmp: Path, n_windows: int, raw: in
     with Clock() as w:
         io.write_corpus(path, corpus, compression=filt)
     size = path.stat().st_size
+    best_write = 0.0  # best of 3 writes of a 50-sequence slice: our cost with less interference
+    part = S.Corpus(corpus.embodiments, corpus.objects, dict(list(corpus.sequences.items())[:50]), corpus.attrs)
+    part_raw = raw_bytes(part)
+    for _ in range(3):
+        t = time.perf_counter()
+        io.write_corpus(tmp / "part.h5", part, compression=filt)
+        best_write = max(best_write, part_raw / (time.perf_counter() - t) / 1e6)
     rng = np.random.default_rng(1)
     cold = evict(path)
     with Clock() as lc:
         mem = InMemoryCorpus.from_file(path)
-    with Clock() as lw:
-        mem = InMemoryCorpus.from_file(path)
+    best_load = 0.0
+    for _ in range(2):
+        with Clock() as lw:
+            mem = InMemoryCorpus.from_file(path)
+        best_load = max(best_load, mem.nbytes / lw.wall / 1e9)
     evict(path)
-    disk_cold, _ = disk_windows(path, n_windows, rng)
-    disk_warm, disk_cpu = disk_windows(path, n_windows, rng)
-    single, batched = memory_windows(mem, max(n_windows * 30, 100_000), rng)
+    disk_cold, _, _ = disk_windows(path, n_windows, rng)
+    disk_warm, disk_cpu, disk_best = disk_windows(path, n_windows, rng)
+    single, single_best, batched = memory_windows(mem, max(n_windows * 30, 100_000), rng)
     path.unlink()
     return {"filter": filt, "sequences": len(corpus.sequences), "frames": frames, "raw_bytes": raw,
             "file_bytes": size, "ratio": raw / size, "bytes_per_frame": size / frames,
-            "write_MBps": raw / w.wall / 1e6, "write_MBps_cpu": raw / w.cpu / 1e6, "write_frames_per_s": frames / w.wall,
+            "write_MBps": raw / w.wall / 1e6, "write_MBps_cpu": raw / w.cpu / 1e6, "write_MBps_best": best_write,
+            "write_frames_per_s": frames / w.wall,
             "load_GBps_cold": mem.nbytes / lc.wall / 1e9 if cold else None, "load_GBps": mem.nbytes / lw.wall / 1e9,
-            "load_GBps_cpu": mem.nbytes / lw.cpu / 1e9,
+            "load_GBps_cpu": mem.nbytes / lw.cpu / 1e9, "load_GBps_best": best_load,
             "disk_windows_per_s_cold": disk_cold if cold else None, "disk_windows_per_s": disk_warm,
-            "disk_windows_per_s_cpu": disk_cpu, "memory_windows_per_s": single,
+            "disk_windows_per_s_cpu": disk_cpu, "disk_windows_per_s_best": disk_best,
+            "memory_windows_per_s": single, "memory_windows_per_s_best": single_best,
             "memory_windows_per_s_batched": batched}
 
 
@@ -156,6 +178,8 @@ def main() -> None:
     ap.add_argument("--sequences", type=int, default=1000)
     ap.add_argument("--windows", type=int, default=3000)
     ap.add_argument("--filters", default="blosc-lz4,none,gzip,lzf")
+    ap.add_argument("--compare-sequences", type=int, default=200,
+                    help="Sequences for the slow filters (gzip, lzf), which only serve as a comparison.")
     ap.add_argument("--tmp", default=None, help="Folder for the temporary files (default: system temp).")
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
@@ -166,8 +190,12 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="bench_reference_", dir=args.tmp))
     rows = []
     try:
+        small = S.Corpus(corpus.embodiments, corpus.objects,
+                         dict(list(corpus.sequences.items())[:args.compare_sequences]), corpus.attrs)
         for filt in args.filters.split(","):
-            rows.append(bench_filter(corpus, filt, tmp, args.windows, raw, frames))
+            c = small if filt in ("gzip", "lzf") else corpus
+            rows.append(bench_filter(c, filt, tmp, args.windows, raw_bytes(c),
+                                     sum(s.num_frames for s in c.sequences.values())))
             print(f"{filt}: done", flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -177,8 +205,8 @@ def main() -> None:
     console = Console(width=200)
     tab = Table(title=f"reference format, {args.sequences} sequences, {frames:,} frames, {raw / 1e6:,.0f} MB raw, "
                       "1 core (targets: write 300 MB/s, load 1 GB/s, disk 1k win/s, memory 100k win/s)")
-    cols = ("filter", "ratio", "B/frame", "write MB/s wall|cpu", "write fr/s", "load GB/s cold|warm|cpu",
-            "disk win/s cold|warm|cpu", "mem win/s", "mem win/s batch")
+    cols = ("filter", "seqs", "ratio", "B/frame", "write MB/s wall|cpu|best", "write fr/s",
+            "load GB/s cold|warm|cpu|best", "disk win/s cold|warm|cpu|best", "mem win/s all|best", "mem batch256 win/s")
     for c in cols:
         tab.add_column(c, justify="right")
 
@@ -186,15 +214,20 @@ def main() -> None:
         return "-" if v is None else format(v, fmt)
 
     for r in rows:
-        tab.add_row(r["filter"], f"{r['ratio']:.3f}", f"{r['bytes_per_frame']:,.0f}",
-                    f"{r['write_MBps']:,.0f} | {r['write_MBps_cpu']:,.0f}", f"{r['write_frames_per_s']:,.0f}",
-                    f"{f(r['load_GBps_cold'], '.2f')} | {r['load_GBps']:.2f} | {r['load_GBps_cpu']:.2f}",
+        tab.add_row(r["filter"], str(r["sequences"]), f"{r['ratio']:.3f}", f"{r['bytes_per_frame']:,.0f}",
+                    f"{r['write_MBps']:,.0f} | {r['write_MBps_cpu']:,.0f} | {r['write_MBps_best']:,.0f}",
+                    f"{r['write_frames_per_s']:,.0f}",
+                    f"{f(r['load_GBps_cold'], '.2f')} | {r['load_GBps']:.2f} | {r['load_GBps_cpu']:.2f} | "
+                    f"{r['load_GBps_best']:.2f}",
                     f"{f(r['disk_windows_per_s_cold'], ',.0f')} | {r['disk_windows_per_s']:,.0f} | "
-                    f"{r['disk_windows_per_s_cpu']:,.0f}",
-                    f"{r['memory_windows_per_s']:,.0f}", f"{r['memory_windows_per_s_batched']:,.0f}")
+                    f"{r['disk_windows_per_s_cpu']:,.0f} | {r['disk_windows_per_s_best']:,.0f}",
+                    f"{r['memory_windows_per_s']:,.0f} | {r['memory_windows_per_s_best']:,.0f}",
+                    f"{r['memory_windows_per_s_batched']:,.0f}")
     console.print(tab)
-    console.print("cpu = throughput over this process's CPU time (the machine may be shared); cold = file "
-                  "evicted from the page cache first")
+    console.print("cpu = over this process's CPU time; best = best batch (write: best of 3 writes of 50 "
+                  "sequences; windows: best batch of 200 / 10k), i.e. our cost with the least interference on a "
+                  "shared machine; cold = file evicted from the page cache first; load average: "
+                  f"{os.getloadavg() if hasattr(os, 'getloadavg') else '?'}")
     import h5py
     import hdf5plugin
 
