@@ -129,18 +129,21 @@ class _RestrictedUnpickler(pickle._Unpickler):  # the pure-Python unpickler lets
 
 
 def _open_decompressed(path: Path):
-    raw = path.read_bytes()
-    if raw[:2] == b"\x1f\x8b":
-        return io.BytesIO(gzip.decompress(raw))
-    if raw[:3] == b"BZh":
-        return io.BytesIO(bz2.decompress(raw))
-    if raw[:6] == b"\xfd7zXZ\x00" or raw[:3] == b"]\x00\x00":  # xz, or legacy .lzma (joblib 'lzma')
-        return io.BytesIO(lzma.decompress(raw))
-    if raw[:1] == b"\x78" and raw[1:2] in (b"\x01", b"\x5e", b"\x9c", b"\xda"):  # joblib zlib
-        return io.BytesIO(zlib.decompress(raw))
-    if raw[:2] == b"ZF":  # joblib < 0.10 zlib container
+    """A binary stream of the pickle bytes: the file itself, or a streaming decompressor (no full copy in
+    memory for gzip/bz2/xz; joblib's raw zlib streams are decompressed in one go)."""
+    with open(path, "rb") as fh:
+        head = fh.read(6)
+    if head[:2] == b"\x1f\x8b":
+        return gzip.open(path, "rb")
+    if head[:3] == b"BZh":
+        return bz2.open(path, "rb")
+    if head[:6] == b"\xfd7zXZ\x00" or head[:3] == b"]\x00\x00":  # xz, or legacy .lzma (joblib 'lzma')
+        return lzma.open(path, "rb")
+    if head[:1] == b"\x78" and head[1:2] in (b"\x01", b"\x5e", b"\x9c", b"\xda"):  # joblib zlib
+        return io.BytesIO(zlib.decompress(path.read_bytes()))
+    if head[:2] == b"ZF":  # joblib < 0.10 zlib container
         raise InputError(path, None, "old joblib 'ZF' container not supported; re-save with joblib >= 0.10")
-    return io.BytesIO(raw)
+    return open(path, "rb")  # noqa: SIM115 (closed by load_pickle)
 
 
 def _convert(obj):
@@ -166,12 +169,13 @@ def load_pickle(path: str | Path, encoding: str = "latin1") -> Any:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, None, "file not found")
-    fh = _open_decompressed(path)
     try:
-        obj = _RestrictedUnpickler(fh, path, encoding=encoding).load()
+        with _open_decompressed(path) as fh:
+            obj = _RestrictedUnpickler(fh, path, encoding=encoding).load()
     except UnsafePickleError:
         raise
-    except (EOFError, pickle.UnpicklingError, ValueError, TypeError, AttributeError, IndexError) as exc:
+    except (EOFError, pickle.UnpicklingError, ValueError, TypeError, AttributeError, IndexError, OSError,
+            zlib.error, lzma.LZMAError) as exc:
         raise InputError(path, None, f"not a readable pickle (truncated or corrupt?): {exc}") from exc
     return _convert(obj)
 
