@@ -16,7 +16,7 @@ from interprior.sim.control import action_map_for, expmap_to_hinge_angles, pd_to
 from interprior.sim.env import EnvConfig, HoiVecEnv
 from interprior.sim.perturbations import G1_TABLE_D, ImpulseConfig, sample_dynamics
 from interprior.sim.playback import kinematic_playback, record_rollout, simulated_states
-from interprior.sim.reset import MotionLibrary
+from interprior.sim.reset import MotionLibrary, ResetNoise
 from interprior.sim.scene import BoxObject, build_embodiment_scene
 from tests.conftest import fixture_path
 
@@ -30,13 +30,15 @@ def g1_scene():
 
 @pytest.fixture(scope="module")
 def humanoid_scene():
-    return build_embodiment_scene("smplx_humanoid", BoxObject((0.4, 0.3, 0.35)))
+    # a small box stands in for the fixture's table (no asset build in fast tests): it cannot interpenetrate the
+    # human at the reference poses, which would make the first physics steps explode
+    return build_embodiment_scene("smplx_humanoid", BoxObject((0.05, 0.05, 0.05)))
 
 
 @pytest.fixture(scope="module")
 def real_sequence():
-    from datasets.common import ConvertOptions
-    from datasets.intermimic import convert_tensor, load_tensor
+    from interprior.datasets.common import ConvertOptions
+    from interprior.datasets.intermimic import convert_tensor, load_tensor
 
     p = fixture_path("intermimic", "OMOMO_retarget", "sub2_largetable_000.pt")
     return convert_tensor(load_tensor(p), p, ConvertOptions(), None, sequence_id="retarget_largetable").sequences[0]
@@ -197,3 +199,56 @@ def test_env_g1_reset_step_and_shapes(g1_scene, task):
     assert info["reward_terms"]["track"].max() > 0.5
     if task == "snapshot":  # short-horizon previews carry no information
         assert obs["goal"][:, :4, : 12 * 39].abs().sum() == 0
+
+
+def test_env_humanoid_real_reference_shapes_and_expert_reward(humanoid_scene, real_sequence):
+    lib = MotionLibrary.from_sequences([real_sequence], humanoid_scene, "body_quat")
+    env = HoiVecEnv(humanoid_scene, lib, EnvConfig(num_envs=3, nthread=1, task="trajectory",
+                                                   reset_noise=ResetNoise(0, 0, 0, 0, 0)),
+                    action_map_for(humanoid_scene, "joint"))
+    obs, _ = env.reset(seed=0)
+    assert obs["obs"].shape == (3, 52 * 20 + 15) and obs["goal_full"].shape == (3, 5, 19 * 52 + 14)
+    # goal_full reveals everything; its mask columns are all ones
+    mask_cols = obs["goal_full"][..., 17 * 52 + 12: 17 * 52 + 12 + 52]
+    assert torch.all(mask_cols == 1)
+    idx = lib.global_index(env.seq, env.t + 1).numpy()
+    obs, rew, term, trunc, info = env.step(torch.as_tensor(lib.qpos[idx][:, humanoid_scene.actuator_qpos_adr]))
+    # one PD step from a reference start still tracks the body poses closely (the object is a box stand-in for
+    # the table here, so the contact and interaction factors are not expected to be near 1)
+    # (the beta = 0 humanoid's feet can start a few cm inside the floor at some frames of this subject's clip,
+    # which kicks that env: require most envs, not all)
+    assert (info["reward_terms"]["body"] > 0.8).sum() >= 2 and (info["reward_terms"]["hand"] <= 1).all()
+    assert (info["reward_terms"]["object"] > 0.9).all()
+    assert (rew <= 1.0).all()
+
+
+def test_env_post_training_and_getup_rewards(g1_scene):
+    seq = g1_reference(g1_scene, 30)
+    lib = MotionLibrary.from_sequences([seq], g1_scene, "hinge")
+    amap = action_map_for(g1_scene, "joint", offset=lib.qpos[0, g1_scene.actuator_qpos_adr])
+    env = HoiVecEnv(g1_scene, lib, EnvConfig(num_envs=4, nthread=1, reward="post_training", task="snapshot",
+                                             goal_threshold=1e9, r_succ=2.0), amap)
+    env.reset(seed=1)
+    _, rew, term, _, info = env.step(torch.zeros(4, 29))
+    # threshold so large that every goal counts as reached: r = r_energy * r_h + 2 (no fall at step 1)
+    torch.testing.assert_close(rew, info["reward_terms"]["energy"] * info["reward_terms"]["hand"] + 2.0)
+    env = HoiVecEnv(g1_scene, lib, EnvConfig(num_envs=2, nthread=1, reward="getup"), amap)
+    env.reset(seed=2)
+    _, rew, term, _, _ = env.step(torch.zeros(2, 29))
+    assert (rew > 0.5).all() and not term.any()  # standing G1: pelvis high, torso upright
+
+
+def test_env_impulses_and_dynamics_change_the_rollout(g1_scene):
+    seq = g1_reference(g1_scene, 30)
+    lib = MotionLibrary.from_sequences([seq], g1_scene, "hinge")
+    amap = action_map_for(g1_scene, "joint", offset=lib.qpos[0, g1_scene.actuator_qpos_adr])
+    runs = {}
+    for name, kw in {"plain": {}, "pushed": {"impulses": ImpulseConfig(prob=1.0, root_lin=1.0, obj_lin=1.0)},
+                     "random": {"dynamics": G1_TABLE_D}}.items():
+        env = HoiVecEnv(g1_scene, lib, EnvConfig(num_envs=2, nthread=1, seed=7, **kw), amap)
+        env.reset(seed=7)
+        for _ in range(3):
+            env.step(torch.zeros(2, 29))
+        runs[name] = env.read_state()
+    assert (runs["pushed"].body_pos[:, 0] - runs["plain"].body_pos[:, 0]).abs().max() > 0.01
+    assert (runs["random"].body_pos - runs["plain"].body_pos).abs().max() > 1e-4
