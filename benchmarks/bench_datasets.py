@@ -44,6 +44,46 @@ def _time_convert(name: str, src: Path, options, repeats: int) -> tuple[float, i
     return best, frames
 
 
+def _breakdown(T: int) -> list[dict]:
+    """Where a SMPL-H conversion spends its time, stage by stage, on T frames (frames/s of each stage alone)."""
+    import numpy as np
+    from interprior.datasets import assemble, body
+    from interprior.datasets.common import RX_PLUS_90
+    from interprior.datasets.fixtures.motion import procedural
+
+    from interprior.body_models import skeleton as SK
+    from interprior.geometry import rotations as R
+    from interprior.reference.schema import _continuous
+
+    gt = procedural(T, "smplh", 10, seed=1)
+    rest = SK.mean_shape_rest_joints("smplh")
+    bm = body.load_model("smplh", "male", None, 10, True)
+    pw, tw = body.transform_params(gt.pose, gt.trans, rest[0], RX_PLUS_90, np.zeros(3))
+    hb = body.humanoid_bodies("smplh", pw, tw, rest, body_model=bm)
+    q32 = hb.body_quat.astype(np.float32)
+    stages = {
+        "params: axis change about J0 (body_models)": lambda: body.transform_params(gt.pose, gt.trans, rest[0],
+                                                                                    RX_PLUS_90, np.zeros(3)),
+        "FK + 52-body map (body_models)": lambda: body.humanoid_bodies("smplh", pw, tw, rest, body_model=bm),
+        "quat normalize + sign continuity": lambda: _continuous(R.quat_normalize(q32)),
+        "angular velocity (rotations)": lambda: R.angular_velocity(q32, 30.0),
+        "153 hinge angles": lambda: assemble.hinge_angles(hb.body_quat),
+    }
+    out = []
+    for name, fn in stages.items():
+        fn()
+        best = min(_timed(fn) for _ in range(3))
+        out.append({"converter": f"stage: {name}", "mode": "joints", "frames": T, "seconds": round(best, 4),
+                    "frames_per_s_per_core": round(T / best, 1)})
+    return out
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=3000, help="frames per synthetic sequence")
@@ -100,15 +140,18 @@ def main() -> None:
         rows.append({"converter": "interact job (convert+write+merge)", "mode": "joints", "frames": rep.frames,
                      "seconds": round(job_s, 4), "frames_per_s_per_core": round(rep.frames / job_s, 1)})
 
-    table = Table(title=f"converter throughput, 1 core ({platform.processor() or platform.machine()})")
+    rows += _breakdown(F * N)
+    table = Table(title=f"converter throughput, 1 core ({platform.processor() or platform.machine()}, load average "
+                        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
     for col in ("converter", "mode", "frames", "seconds", "frames/s/core", "target"):
         table.add_column(col, justify="right" if col not in ("converter", "mode") else "left")
     for r in rows:
-        ok = "" if r["mode"] != "joints" else ("met" if r["frames_per_s_per_core"] >= TARGET else "below")
+        ok = "" if r["mode"] != "joints" or r["converter"].startswith("stage") else (
+            "met" if r["frames_per_s_per_core"] >= TARGET else "below")
         table.add_row(r["converter"], r["mode"], str(r["frames"]), f"{r['seconds']:.3f}",
                       f"{r['frames_per_s_per_core']:,.0f}", ok)
     Console().print(table)
-    result = {"benchmark": "datasets", "target_joints_frames_per_s_per_core": TARGET, "frames_per_sequence": F,
+    result = {"benchmark": "datasets", "load_average_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(), "target_joints_frames_per_s_per_core": TARGET, "frames_per_sequence": F,
               "sequences": N, "python": platform.python_version(), "machine": platform.machine(), "rows": rows}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
