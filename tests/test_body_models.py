@@ -183,6 +183,12 @@ def test_synthetic_file_loads_in_smplx_and_fk_matches(synth_dir, model_type, gen
     for backend in ("cpu", "torch"):
         verts, vj = bm.vertices(pose, trans, betas, backend=backend, chunk=4)
         assert np.abs(verts - ref_v).max() < 1e-5 and np.abs(vj - ref_j[:, :nj]).max() < 1e-5, backend
+    if model_type != "smpl":  # zero hands (as in OMOMO): the identity joints drop out of the corrective GEMM
+        pz = pose.copy()
+        pz[:, 22 if model_type == "smplh" else 25:] = 0.0
+        ref_jz, ref_vz = _smplx_joints(model, pz, betas, trans, model_type)
+        vz, _ = bm.vertices(pz, trans, betas)
+        assert np.abs(vz - ref_vz).max() < 1e-5
     nocorr, _ = bm.vertices(pose, trans, betas, pose_correctives=False)
     assert 1e-4 < np.abs(nocorr - ref_v).max() < 0.05  # correctives are small but present
     # betas really move the skeleton (so the comparison is not trivially at beta = 0)
@@ -206,6 +212,17 @@ def test_hand_pca_and_flat_mean_match_smplx(synth_dir):
     assert pose.shape == (T, 52, 3)
     joints, _ = bm.forward(pose)
     assert np.abs(joints - ref).max() < 1e-5
+    # a zero right hand (flat mean): its 15 joints are identity and drop out of the corrective GEMM, exactly
+    with torch.no_grad():
+        ref_v = model(global_orient=tt(go), body_pose=tt(body), left_hand_pose=tt(lh),
+                      right_hand_pose=torch.zeros(T, 12), betas=torch.zeros(T, 10)).vertices.numpy()
+    pz = bm.full_pose(go, body, lh, np.zeros((T, 12)))
+    bm.vertices(pz[:1])  # builds the skinning cache
+    _, basis = bm._skin.active(np.ones((1, 51 * 9), np.float32), 51)
+    assert basis.shape[0] == 51 * 9  # all joints active -> the full basis
+    verts, _ = bm.vertices(pz)
+    assert bm._skin._active is not None and bm._skin._active[1].shape[0] == (51 - 15) * 9
+    assert np.abs(verts - ref_v).max() < 1e-5
 
 
 def test_chumpy_pickle_loads_without_chumpy(tmp_path):

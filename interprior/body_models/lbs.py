@@ -31,6 +31,22 @@ class SkinningCache:
         self.weights = np.asarray(weights, dtype=np.float64)
         self.weights_csr = scipy.sparse.csr_matrix(self.weights.astype(np.float32))  # (V, J)
         self.torch: dict = {}
+        self._active: tuple[bytes, np.ndarray] | None = None
+
+    def active(self, feat: np.ndarray, n_joints: int) -> tuple[np.ndarray, np.ndarray]:
+        """Drop the pose-feature columns of joints at identity in the whole chunk (exact: their feature is 0).
+
+        Datasets with zero hands/jaw/eyes (OMOMO, most SMPL-X body-only fits) then multiply 189 instead of 486
+        columns. The gathered basis is cached for the last mask seen.
+        """
+        used = np.any(feat.reshape(feat.shape[0], n_joints, 9) != 0, axis=(0, 2))
+        if used.all():
+            return feat, self.posedirs32
+        cols = np.repeat(used, 9)
+        key = used.tobytes()
+        if self._active is None or self._active[0] != key:
+            self._active = (key, np.ascontiguousarray(self.posedirs32[cols]))
+        return np.ascontiguousarray(feat[:, cols]), self._active[1]
 
 
 def _skin_kernel():
@@ -42,8 +58,6 @@ def _skin_kernel():
 
 
 def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_correctives=True, chunk=256):
-    import torch
-
     pose = np.asarray(pose, dtype=np.float64)
     T, J, _ = pose.shape
     V = v_shaped.shape[0]
@@ -52,7 +66,6 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
     joints_out = np.empty((T, J, 3), dtype=np.float32)
     vs32 = v_shaped.astype(np.float32)
     rest32 = np.asarray(rest, dtype=np.float64)
-    posedirs_t = torch.from_numpy(cache.posedirs32)
     eye = np.eye(3, dtype=np.float32)
     for s in range(0, T, chunk):
         p = pose[s:s + chunk]
@@ -63,7 +76,8 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
         A = np.concatenate([Rg, tA[..., None]], axis=-1)  # (n, J, 3, 4): x -> R x + t (rest frame -> posed)
         if pose_correctives:
             feat = (axis_angle_to_matrix(p[:, 1:]).astype(np.float32) - eye).reshape(n, -1)
-            vp = vs32[None] + (torch.from_numpy(feat) @ posedirs_t).numpy().reshape(n, V, 3)
+            feat, basis = cache.active(feat, J - 1)
+            vp = vs32[None] + (feat @ basis).reshape(n, V, 3)  # numpy sgemm: 2x torch's here
         else:
             vp = np.broadcast_to(vs32, (n, V, 3))
         off = tr[s:s + n].astype(np.float32)
