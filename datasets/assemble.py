@@ -61,12 +61,32 @@ def local_quats(body_quat: np.ndarray) -> np.ndarray:
     return R.quat_mul(R.quat_conjugate(body_quat[:, par]), body_quat[:, 1:])
 
 
+def euler_xyz(q: np.ndarray) -> np.ndarray:
+    """Intrinsic XYZ Euler angles (..., 3) rad of unit wxyz quaternions (..., 4): ``R = Rx(a) Ry(b) Rz(c)``.
+
+    The same angles as ``rotations.quat_to_euler(q, "XYZ")`` (tests compare them), in closed form —
+    ``b = asin(R02)``, ``a = atan2(-R12, R22)``, ``c = atan2(-R01, R00)`` with the matrix entries written in q —
+    because scipy's generic path was the largest single cost of a conversion (6x slower on 600k rotations).
+    """
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    s = np.clip(2.0 * (x * z + w * y), -1.0, 1.0)
+    b = np.arcsin(s)
+    a = np.arctan2(2.0 * (w * x - y * z), 1.0 - 2.0 * (x * x + y * y))
+    c = np.arctan2(2.0 * (w * z - x * y), 1.0 - 2.0 * (y * y + z * z))
+    lock = np.abs(s) > 1.0 - 1e-9  # b = ±90°: only a ± c is defined; put it all in a (c = 0), as scipy does
+    if np.any(lock):
+        r10, r11 = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z)
+        a = np.where(lock, np.arctan2(np.sign(s) * r10, r11), a)
+        c = np.where(lock, 0.0, c)
+    return np.stack([a, b, c], axis=-1)
+
+
 def hinge_angles(body_quat: np.ndarray) -> np.ndarray:
     """The 153 hinge angles (T, 153) rad of the MuJoCo humanoid: intrinsic XYZ Euler angles of each local rotation
     (formats.md §5.9 item 5: the three hinges of a body compose as x, then y, then z). Local rotations are formed
     in float32 (the stored precision; ~1e-7 rad), which halves the cost of this step."""
-    loc = local_quats(np.asarray(body_quat, dtype=np.float32))
-    return R.quat_to_euler(loc, "XYZ").reshape(loc.shape[0], -1)
+    loc = local_quats(np.asarray(body_quat, dtype=np.float32)).astype(np.float64)
+    return euler_xyz(loc).reshape(loc.shape[0], -1)
 
 
 def hinge_angles_from_smpl(pose: np.ndarray, model_type: str) -> np.ndarray:
@@ -76,7 +96,7 @@ def hinge_angles_from_smpl(pose: np.ndarray, model_type: str) -> np.ndarray:
     from interprior.body_models.skeleton import TO_INTERMIMIC, yup_to_zup
 
     exp = yup_to_zup(np.asarray(pose, dtype=np.float64)[:, TO_INTERMIMIC[model_type][1:]])
-    return R.quat_to_euler(R.axis_angle_to_quat(exp), "XYZ").reshape(exp.shape[0], -1)
+    return euler_xyz(R.axis_angle_to_quat(exp)).reshape(exp.shape[0], -1)
 
 
 def hinge_to_local_quats(dof_pos: np.ndarray) -> np.ndarray:
