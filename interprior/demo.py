@@ -28,8 +28,8 @@ STAGES: list[str] = [
     "interprior.demo:stage_show",  # interprior show -> demo_out/reference.png
     "interprior.datasets.demo:stage_convert",  # the clip in the InterAct npz layout -> interprior convert
     "interprior.sim.demo:stage_sim_playback",  # kinematic playback in MuJoCo with its tracking reward
-    "interprior.features.demo:stage_features",  # interprior features -> contact/* + demo_out/features.png
     "interprior.assets_pipeline.demo:stage_assets",  # repair, hulls, SDF, MJCF/URDF/USD of the demo object
+    "interprior.features.demo:stage_features",  # interprior features -> contact/* + demo_out/features.png
     "interprior.train.demo_stage:stage_expert",  # ~1 min Stage I expert -> demo_out/expert/learning_curves.png
 ]
 

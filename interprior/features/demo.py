@@ -4,7 +4,9 @@ from __future__ import annotations
 
 
 def stage_features(ctx) -> str:
-    """interprior features on the demo reference (in place) -> demo_out/features.png with contacts coloured."""
+    """interprior features on the demo reference (in place) -> demo_out/features.png with contacts coloured.
+
+    Uses the SDF grids of ``demo_out/assets/`` when the assets stage ran first, else the exact mesh."""
     import numpy as np
 
     from interprior.features.corpus import compute_corpus_features
@@ -12,7 +14,8 @@ def stage_features(ctx) -> str:
     from interprior.reference.render import render_sequence
 
     path = ctx.artifacts["reference"]
-    rep = compute_corpus_features(path, progress=False)
+    assets = ctx.out / "assets"  # SDF grids of the assets stage, when it ran before this one
+    rep = compute_corpus_features(path, assets_dir=assets if assets.is_dir() else None, progress=False)
     if not rep.ok:
         raise RuntimeError(f"features failed: {rep.failed[:2]}")
     with open_reference(path) as ref:
