@@ -1,8 +1,9 @@
 """BEHAVE 30 fps parameters (``sequences/<seq>/{smpl,object}_fit_all.npz``) -> canonical sequences (formats.md §2).
 
 Traps handled: the y-down Kinect camera frame (``G = Rx(-90°)``, then a floor from the feet and the object); the
-object pose refers to the vertex mean of the **simplified** ``<obj>_fXXXX.ply`` template (that template, centred
-on its own mean, is the shipped mesh); hands are absolute (flat mean, SMPL-H); rows are keyed by ``frame_times``:
+object pose refers to the vertex mean of the **simplified** ``<obj>_fXXXX.ply`` template, for the simplified and
+the full mesh alike (the full ``<obj>.obj`` scan is shipped when present, else the template; either is re-centred
+on its own vertex centroid with the matching pose change); hands are absolute (flat mean, SMPL-H); rows are keyed by ``frame_times``:
 a gap longer than 1.5 frames splits the sequence into segments (never resampled); float32 human vs float64 object
 arrays; axis-angle norms up to pi (converted through matrices/quaternions only); per-frame betas (first row used,
 deviation recorded); gender from ``info.json``, else the npz, else the subject table.
@@ -152,8 +153,13 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
 
     tpath = _template(root, obj, seq_dir)
     v, f = load_mesh(tpath)
+    c_simp = v.mean(axis=0)  # BEHAVE poses every mesh of the object relative to the simplified template's mean
+    full = root / "objects" / obj / f"{obj}.obj"
+    if full.is_file():  # the full scan is the better mesh to ship; it is posed with the same centre
+        v, f = load_mesh(full)
+        tpath = full
     oid = object_id("behave", obj)
-    mesh, _ = canonical_object(oid, v, f, tpath, G=RX_MINUS_90, center=v.mean(axis=0))
+    mesh, c = canonical_object(oid, v, f, tpath, G=RX_MINUS_90, center=c_simp)
     betas = betas_all[0]
     notes = []
     beta_dev = float(np.abs(betas_all - betas).max())
@@ -161,6 +167,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         notes.append(f"betas vary over rows by up to {beta_dev:.3g}; row 0 used")
     rest, kind = rest_joints("smplh", gender, betas, options.body_models_dir, flat_hand_mean=True)
     obj_rot = R.axis_angle_to_matrix(angles)
+    otrans = otrans + np.einsum("tij,j->ti", obj_rot, c - c_simp)  # the shipped mesh's own centroid (0 for the template)
     segs = segments(seconds)
     if len(segs) > 1:
         notes.append(f"frame_times gaps: split into {len(segs)} segments")

@@ -162,3 +162,18 @@ def test_with_body_model_files_uses_subject_skeleton_and_vertex_floor(tmp_path):
     assert abs(min(verts[..., 2].min(), obj[..., 2].min())) < 1e-4  # floor exactly at the lowest point
     body_pos, _ = smpl_to_humanoid_bodies(pose, trans, seq.human.betas, body_model=bm)
     assert np.abs(body_pos - seq.human.body_pos).max() < 1e-4  # bodies = the model's joints of the kept params
+
+
+def test_full_scan_shipped_and_posed_with_the_simplified_centre(tmp_path):
+    gt = write_behave(tmp_path, gap=None, num_frames=20, full_mesh=True)
+    o = ConvertOptions()
+    conv = behave.convert(behave.discover(tmp_path, o)[0], o)
+    (seq,) = conv.sequences
+    mesh = conv.objects[seq.meta.object_id]
+    assert mesh.source.endswith("boxsmall.obj") and len(mesh.vertices) == len(gt.mesh_vertices)
+    assert np.abs(mesh.vertices.mean(axis=0)).max() < 1e-6
+    body_pos, _ = gt.bodies()
+    lowest = body_pos[:, FEET, 2].min(axis=1)
+    shift = np.array([*(CAMERA_FROM_WORLD.T @ CAMERA_OFFSET)[:2], -(np.percentile(lowest, 5) - 0.02)])
+    after = posed_vertices(mesh, seq.object.pos.astype(np.float64), seq.object.quat.astype(np.float64))
+    assert np.abs(after - (gt.world_vertices() + shift)).max() < 1e-5
