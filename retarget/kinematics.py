@@ -105,6 +105,16 @@ def tree_from_model(model, dtype: torch.dtype = torch.float64) -> KinematicTree:
     )  # fmt: skip
 
 
+def tree_as(tree: KinematicTree, dtype: torch.dtype) -> KinematicTree:
+    """``tree`` with its floating tensors in ``dtype`` (the same object when it already is)."""
+    import dataclasses
+
+    if tree.pos.dtype == dtype:
+        return tree
+    return dataclasses.replace(tree, **{f: getattr(tree, f).to(dtype) for f in ("pos", "rot", "axis", "anchor",
+                                                                                 "lower", "upper")})  # fmt: skip
+
+
 def _hinge(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     """Rotation matrices (N,3,3) about a fixed unit ``axis (3,)`` by ``angle (N,)`` rad (Rodrigues)."""
     k = axis
@@ -193,9 +203,16 @@ def point_jacobian(tree: KinematicTree, fk: FkResult, body: torch.Tensor, pw: to
     jac[:, :, :, 3:6] = torch.cross(w.transpose(1, 2)[:, None], rel[:, :, None].expand(-1, -1, 3, -1), dim=-1
                                     ).transpose(-1, -2)  # fmt: skip
     mask = tree.ancestors[body].to(pw.dtype)  # (K,D)
-    lever = pw[:, :, None, :] - fk.anchor_w[:, None]  # (N,K,D,3)
-    cols = torch.cross(fk.axis_w[:, None].expand(-1, k, -1, -1), lever, dim=-1) * mask[None, :, :, None]
-    jac[:, :, :, 6:] = cols.transpose(-1, -2)
+    # a_d x (p_k - c_d) = [a_d]_x p_k - a_d x c_d: one batched matmul (N, 3D, 3) @ (N, 3, K) instead of a
+    # (N, K, D, 3) cross product (measured 3x faster)
+    a = fk.axis_w
+    skew = torch.zeros(n, nd, 3, 3, dtype=pw.dtype)
+    skew[..., 0, 1], skew[..., 0, 2], skew[..., 1, 2] = -a[..., 2], a[..., 1], -a[..., 0]
+    skew = skew - skew.transpose(-1, -2)
+    ap = (skew.reshape(n, 3 * nd, 3) @ pw.transpose(1, 2)).reshape(n, nd, 3, k)  # (N,D,3,K)
+    ac = torch.cross(a, fk.anchor_w, dim=-1)  # (N,D,3)
+    cols = (ap - ac[..., None]).permute(0, 3, 2, 1)  # (N,K,3,D)
+    jac[:, :, :, 6:] = cols * mask[None, :, None, :]
     return jac
 
 

@@ -57,6 +57,7 @@ class SolverConfig:
     limit_margin: float = 1e-4  # rad inside the joint range
     w_limit: float = 3.0
     limit_band: float = 0.02  # rad
+    float32: bool = True  # kinematics and Jacobians in float32 (normal equations accumulate in float64)
 
 
 @dataclass
@@ -152,22 +153,23 @@ class _Normal:
         self.cost = 0.0
 
     def add(self, r: torch.Tensor, J: torch.Tensor) -> None:
-        """``r (T, M)``, ``J (T, M, n)``; rows already weighted (zero rows are inactive)."""
-        self.H += J.transpose(1, 2) @ J
-        self.g += (J.transpose(1, 2) @ r[..., None])[..., 0]
+        """``r (T, M)``, ``J (T, M, n)``; rows already weighted (zero rows are inactive).  Sums accumulate in
+        float64 whatever the residual dtype."""
+        self.H += (J.transpose(1, 2) @ J).to(torch.float64)
+        self.g += (J.transpose(1, 2) @ r[..., None])[..., 0].to(torch.float64)
         self.cost += float((r * r).sum())
 
     def add_diag(self, cols: slice, r: torch.Tensor, w: torch.Tensor) -> None:
         """Residuals ``r (T, m)`` = ``w * x[:, cols]`` + const with diagonal Jacobian ``w (T, m)``."""
         idx = torch.arange(cols.start, cols.stop)
-        self.H[:, idx, idx] += w * w
-        self.g[:, cols] += w * r
+        self.H[:, idx, idx] += (w * w).to(torch.float64)
+        self.g[:, cols] += (w * r).to(torch.float64)
         self.cost += float((r * r).sum())
 
     def add_rows(self, t: torch.Tensor, r: torch.Tensor, J: torch.Tensor) -> None:
         """Sparse rows: frame ``t (M,)``, residual ``r (M,)``, Jacobian ``J (M, n)``."""
-        self.H.index_add_(0, t, J[:, :, None] * J[:, None, :])
-        self.g.index_add_(0, t, J * r[:, None])
+        self.H.index_add_(0, t, (J[:, :, None] * J[:, None, :]).to(torch.float64))
+        self.g.index_add_(0, t, (J * r[:, None]).to(torch.float64))
         self.cost += float((r * r).sum())
 
 
@@ -177,20 +179,22 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol: float = 1e-3,
-               max_iter: int = 30) -> tuple[np.ndarray, int]:
+               max_iter: int = 20) -> tuple[np.ndarray, int]:
     """Solve ``(blockdiag(H) + S) d = -g`` (S: per-variable first/second-difference smoothness, which couples
     frames t and t +- 1, 2) by conjugate gradients preconditioned with the exact per-frame blocks
-    ``H_t + diag(S)_t`` (inverted once, batched).  Numpy: its batched small matmuls measured 5x faster than
+    ``H_t + diag(S)_t`` (inverted once per call in float32).  Numpy: its batched small matmuls measured 5x faster than
     torch's here.  Returns (d (T, n), iterations)."""
     T, n, _ = H.shape
-    P = H + _smooth_diag(mv, ma, T)[:, None, None] * np.eye(n)
-    Pinv = np.linalg.inv(P)
+    P = torch.from_numpy((H + _smooth_diag(mv, ma, T)[:, None, None] * np.eye(n)).astype(np.float32))
+    # float32 inverse of the per-frame blocks (a preconditioner needs no more): torch's batched Cholesky and
+    # inverse, then numpy's batched mat-vec (measured fastest of np.linalg.inv / cholesky_solve / bmm here)
+    Pinv = torch.cholesky_inverse(torch.linalg.cholesky(P)).numpy()
 
     def matvec(v: np.ndarray) -> np.ndarray:
         return np.matmul(H, v[..., None])[..., 0] + _smooth_grad(v, mv, ma)
 
     def precond(v: np.ndarray) -> np.ndarray:
-        return np.matmul(Pinv, v[..., None])[..., 0]
+        return np.matmul(Pinv, v.astype(np.float32)[..., None])[..., 0].astype(np.float64)
 
     b = -g
     x = precond(b)
@@ -243,18 +247,45 @@ def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torc
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _solve(tree, prob, cfg)
+        dt = torch.float32 if cfg.float32 else torch.float64
+        x, log = _solve(K.tree_as(tree, dt), _cast(prob, dt), cfg)
+        return x.to(torch.float64), log
     finally:
         torch.set_num_threads(threads)
 
 
+def _cast(prob: Problem, dtype: torch.dtype) -> Problem:
+    """``prob`` with every floating tensor in ``dtype`` (the SDF callable's outputs too)."""
+    import dataclasses
+
+    def c(v):
+        if isinstance(v, torch.Tensor) and v.is_floating_point():
+            return v.to(dtype)
+        if isinstance(v, tuple):
+            return tuple(c(a) for a in v)
+        return v
+
+    out = dataclasses.replace(prob, **{f.name: c(getattr(prob, f.name)) for f in dataclasses.fields(prob)
+                                       if f.name not in ("sdf", "info", "starts")})  # fmt: skip
+    if prob.sdf is not None:
+        fn = prob.sdf
+
+        def sdf(points, frames):
+            sd, grad = fn(points.to(torch.float64), frames)
+            return sd.to(dtype), grad.to(dtype)
+
+        out.sdf = sdf
+    return out
+
+
 def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torch.Tensor, dict]:
     T, n, nd = prob.targets.shape[0], tree.num_vars, tree.num_dofs
+    DT = prob.targets.dtype
     lo, hi = tree.lower + cfg.limit_margin, tree.upper - cfg.limit_margin
     if prob.x0 is not None:
         x = prob.x0.clone()
     else:
-        x = torch.zeros(T, n, dtype=torch.float64)
+        x = torch.zeros(T, n, dtype=DT)
         x[:, 0:3] = prob.targets[:, 0]
     x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
     nf, ns = prob.sole_local.shape[:2]
@@ -283,7 +314,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         if anchors is not None:
             Js = K.point_jacobian(tree, fk, sole_body, ps.reshape(T, -1, 3)).reshape(T, nf, ns, 3, n)
             for f in range(nf):
-                ww = cfg.w_stance * (run[f] >= 0).to(torch.float64)[:, None, None]
+                ww = cfg.w_stance * (run[f] >= 0).to(DT)[:, None, None]
                 ne.add(((ps[:, f] - anchors[f]) * ww).reshape(T, -1), (Js[:, f] * ww[..., None]).reshape(T, -1, n))
         full = _it >= cfg.warmup_iterations  # warm-up: keypoints, hands and priors only
         # floor: every collision point above z = 0 (sparse active set)
@@ -295,7 +326,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         # hand contact in the object frame
         if prob.hand_contact.any():
             ph = pk[:, prob.hand_kp]
-            ww = cfg.w_hand * prob.hand_contact.to(torch.float64)[..., None]
+            ww = cfg.w_hand * prob.hand_contact.to(DT)[..., None]
             ne.add(((ph - prob.hand_target) * ww).reshape(T, -1), (Jk[:, prob.hand_kp] * ww[..., None]).reshape(T, -1, n))
         # object non-penetration through the SDF (sparse active set)
         if prob.sdf is not None and full:
@@ -304,8 +335,8 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
             sd_near, grad_near = prob.sdf(local[near], near[0])
             keep = sd_near < cfg.object_margin
             tt, pp = near[0][keep], near[1][keep]
-            sd = torch.zeros(T, pc.shape[1], dtype=torch.float64)
-            grad = torch.zeros(T, pc.shape[1], 3, dtype=torch.float64)
+            sd = torch.zeros(T, pc.shape[1], dtype=DT)
+            grad = torch.zeros(T, pc.shape[1], 3, dtype=DT)
             sd[tt, pp], grad[tt, pp] = sd_near[keep], grad_near[keep]
             if len(tt):
                 J = K.point_jacobian_rows(tree, K.take_frames(fk, tt), prob.col_body[pp], pc[tt, pp])
@@ -331,15 +362,16 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         # joint-limit awareness: one-sided pull back inside [lo + band, hi - band] so the Gauss-Newton step
         # redistributes motion to free joints instead of pushing into a limit it will be clamped at
         over = torch.clamp(x[:, 6:] - (hi - cfg.limit_band), min=0) + torch.clamp(x[:, 6:] - (lo + cfg.limit_band), max=0)
-        ne.add_diag(slice(6, n), cfg.w_limit * over, cfg.w_limit * (over != 0).to(torch.float64))
+        ne.add_diag(slice(6, n), cfg.w_limit * over, cfg.w_limit * (over != 0).to(DT))
         # priors: dofs towards zero, root rotation correction towards the source pelvis
         ne.add_diag(slice(6, n), cfg.w_dof_prior * x[:, 6:], torch.full_like(x[:, 6:], cfg.w_dof_prior))
         ne.add_diag(slice(3, 6), cfg.w_rot_prior * x[:, 3:6], torch.full_like(x[:, 3:6], cfg.w_rot_prior))
-        sg = _smooth_grad(x, mv_t, ma_t)
-        log.append(ne.cost + float((x * sg).sum()))
+        xd = x.to(torch.float64)
+        sg = _smooth_grad(xd, mv_t, ma_t)
+        log.append(ne.cost + float((xd * sg).sum()))
         H = ne.H + cfg.damping * torch.eye(n, dtype=torch.float64)
         d, cg_it = _solve_pcg(H.numpy(), (ne.g + sg).numpy(), mv, ma)
-        d = torch.from_numpy(d)
+        d = torch.from_numpy(d).to(DT)
         cg.append(cg_it)
         norm = (d * d).sum(-1, keepdim=True).sqrt()
         d = d * torch.clamp(cfg.max_step / norm.clamp(min=1e-12), max=1.0)
