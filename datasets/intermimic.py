@@ -276,6 +276,10 @@ def convert_tensor(
     if mesh_path is not None:
         v, f = load_mesh(mesh_path)
         mesh, c = canonical_object(object_id("intermimic", name), v, f, mesh_path)
+        sp = Path(mesh_path).with_name("sample_points.npy")
+        if sp.is_file():  # InterAct's 340 object sample points, moved into the canonical object frame
+            pts = as_array(np.load(sp, allow_pickle=False), sp, "sample_points", (None, 3))
+            mesh.extra["source_sample_points"] = (pts - c).astype(np.float32)
         objects[mesh.object_id] = mesh
         obj_pos = obj_pos + R.quat_rotate(obj_quat, np.broadcast_to(c, obj_pos.shape))
 

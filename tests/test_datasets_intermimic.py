@@ -138,6 +138,8 @@ def test_object_vertices_identical_before_and_after():
     after = posed_vertices(mesh, seq.object.pos[::10].astype(np.float64), seq.object.quat[::10].astype(np.float64))
     assert np.abs(before - after).max() < 1e-5
     assert np.abs(mesh.vertices.mean(axis=0)).max() < 1e-6
+    pts = mesh.extra["source_sample_points"]  # every sample point is a mesh vertex (fixtures README §2.3: s = 46)
+    assert pts.shape == (340, 3) and np.abs(pts - mesh.vertices[46 * np.arange(340)]).max() < 1e-6
 
 
 def test_bad_inputs_name_file_and_field(tmp_path):
