@@ -167,7 +167,9 @@ def repair_mesh(mesh, cfg: RepairConfig | None = None, source: str | Path | None
         raise InputError(source, "up_axis", f"expected 'z' or 'y', got {cfg.up_axis!r}")
     v = out.vertices @ T[:3, :3].T
     if cfg.center == "vertex_centroid":
-        c = v.mean(0)
+        # the centroid of the SOURCE vertices (the datasets' convention, e.g. InterAct), not of the repaired ones:
+        # repair may drop faces/vertices, and the object frame must stay the one the motion poses refer to
+        c = np.asarray(mesh.vertices, np.float64).mean(0) @ T[:3, :3].T
         v = v - c
         T[:3, 3] = -c
     elif cfg.center != "none":

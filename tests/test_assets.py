@@ -87,7 +87,8 @@ def test_repair_merges_closes_hole_and_fixes_orientation():
     assert rep.holes_closed_faces_added == 2
     assert rep.watertight and fixed.is_watertight
     assert rep.volume_m3 == pytest.approx(0.008, rel=1e-6) and fixed.volume > 0
-    assert np.allclose(fixed.vertices.mean(0), 0, atol=1e-12)
+    assert np.allclose(T[:3, 3], -holed.vertices.mean(0), atol=1e-12)  # centred on the SOURCE vertex centroid
+    assert np.allclose(fixed.bounds, box.bounds - holed.vertices.mean(0), atol=1e-12)
 
 
 def test_canonicalise_units_and_up_axis():
