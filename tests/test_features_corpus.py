@@ -173,3 +173,15 @@ def test_process_pool_gives_the_same_result(tmp_path):
             x, y = ra.read_sequence(sid).contact, rb.read_sequence(sid).contact
             np.testing.assert_array_equal(x.signed_distance, y.signed_distance)
             np.testing.assert_array_equal(x.object, y.object)
+
+
+def test_non_finite_poses_are_a_named_error():
+    from interprior.errors import InputError
+    from interprior.features.compute import compute_contacts, mesh_geometry
+
+    c = demo_corpus(1)
+    seq = next(iter(c.sequences.values()))
+    mesh = c.objects[seq.meta.object_id]
+    seq.object.pos[5] = np.nan
+    with pytest.raises(InputError, match="object/pos"):
+        compute_contacts(seq, _spheres()[EMBODIMENT_NAME], mesh_geometry(mesh.vertices, mesh.faces))

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from interprior.errors import InputError
 from interprior.features.body_surface import BodySurface
 from interprior.features.distances import (
     DistanceBackend,
@@ -61,6 +62,11 @@ def compute_contacts(
             f"sequence {seq.sequence_id!r} has {h.body_pos.shape[1]} bodies, the body surface "
             f"has {surface.num_bodies} ({surface.source})"
         )
+    for name, arr in (("human/body_pos", h.body_pos), ("human/body_quat", h.body_quat), ("object/pos", o.pos),
+                      ("object/quat", o.quat)):
+        if not np.all(np.isfinite(arr)):
+            raise InputError(seq.meta.source_file or None, f"sequences/{seq.sequence_id}/{name}",
+                             "non-finite values: contact features need a complete human and object track")
     if vertices is not None:
         from interprior.features.mesh_vertices import vertex_object_distances
 
