@@ -9,8 +9,8 @@
     corpus.h5.report.json           the run's summary and every failure as {key, file, field, reason}
     corpus.h5.config.json           the resolved configuration of the run
 
-Resumable: a rerun skips the tasks the manifest records as done whose shard still exists, and retries failed
-ones. A SIGKILL at any moment loses at most the tasks in flight: every file above appears only complete, and
+Resumable: a rerun with the same configuration skips the tasks the manifest records as done whose shard still
+exists, and retries failed ones (a different configuration redoes everything). A SIGKILL at any moment loses at most the tasks in flight: every file above appears only complete, and
 stale temporaries from a killed run are removed at the next start. One failing task never stops the batch: its
 error is recorded and the exit status (:attr:`JobReport.ok`) says that something failed.
 
@@ -295,7 +295,10 @@ def run_job(
     _clean_stale(parts)
     t0 = time.perf_counter()
     manifest = read_manifest(parts)
-    manifest["config"] = config or {}
+    config_key = json.dumps(config or {}, sort_keys=True, default=str)
+    if manifest.get("config_key", config_key) != config_key:  # other options: nothing done before is reusable
+        manifest["tasks"] = {}
+    manifest["config"], manifest["config_key"] = config or {}, config_key
     records: dict = manifest.setdefault("tasks", {})
     atomic_write_text(out.with_name(out.name + ".config.json"),
                       json.dumps({"out": str(out), "jobs": jobs, "executor": executor, **(config or {})},

@@ -64,6 +64,13 @@ def test_a_dying_worker_does_not_stop_the_pool(tmp_path):
     assert report.ok and report.counts()["done"] == len(failed)
 
 
+def test_a_changed_configuration_redoes_everything(tmp_path):
+    out = tmp_path / "c.h5"
+    assert run_job(_tasks(2), out, config={"heading": False}, progress=False).counts()["done"] == 2
+    assert run_job(_tasks(2), out, config={"heading": False}, progress=False).counts()["skipped"] == 2
+    assert run_job(_tasks(2), out, config={"heading": True}, progress=False).counts()["done"] == 2
+
+
 def test_process_pool_gives_the_same_corpus(tmp_path):
     a, b = tmp_path / "a.h5", tmp_path / "b.h5"
     run_job(_tasks(4), a, progress=False)
