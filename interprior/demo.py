@@ -30,6 +30,7 @@ STAGES: list[str] = [
     "interprior.sim.demo:stage_sim_playback",  # kinematic playback in MuJoCo with its tracking reward
     "interprior.assets_pipeline.demo:stage_assets",  # repair, hulls, SDF, MJCF/URDF/USD of the demo object
     "interprior.features.demo:stage_features",  # interprior features -> contact/* + demo_out/features.png
+    "interprior.retarget.demo:stage_retarget",  # interprior retarget --to g1 -> demo_out/g1_reference.h5 + g1_retarget.png
     "interprior.train.demo_stage:stage_expert",  # ~1 min Stage I expert -> demo_out/expert/learning_curves.png
 ]
 
