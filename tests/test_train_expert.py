@@ -178,3 +178,4 @@ def test_g1_expert_iteration(tmp_path):
     assert fr.min() >= 1.0 and fr.max() <= 3.0
     s = tr.train()
     assert s["iterations"] == 1 and np.isfinite(s["last"]["reward"])
+    assert 0 < s["last"]["reward_table_c"] <= 1 and s["last"]["table_c_feet_orientation"] >= 0  # Table C active

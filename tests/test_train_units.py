@@ -131,3 +131,30 @@ def test_bf16_autocast_inference_keeps_float32_actions():
     obs = TensorDict({"policy": torch.randn(16, 5)}, batch_size=[16])
     a = alg.act(obs)
     assert a.dtype == torch.float32 and alg.transition.values.dtype == torch.float32
+
+
+def test_table_c_penalties_hand_computed():
+    from interprior.train.g1_terms import TableCWeights, feet_distance_reward, g1_penalties, table_c_factor
+
+    d = torch.tensor([0.3, 0.1, 0.6, 1.5])
+    want = torch.tensor([1.0, 0.5 * math.exp(-10.0) + 0.5, 0.5 + 0.5 * math.exp(-10.0), 0.5 + 0.5 * math.exp(-50.0)])
+    torch.testing.assert_close(feet_distance_reward(d, 0.2, 0.5), want)
+    n, j = 1, 3
+    up = torch.tensor([[[1.0, 0, 0, 0], [1.0, 0, 0, 0]]])
+    tilt = torch.tensor([[[math.cos(0.25), math.sin(0.25), 0, 0], [1.0, 0, 0, 0]]])  # left foot rolled 0.5 rad
+    kw = dict(tau_pd=torch.tensor([[10.0, -50.0, 1.0]]), tau_max=torch.tensor([20.0, 20.0, 20.0]),
+              q=torch.tensor([[0.0, 2.0, -0.1]]), q_lo=-torch.ones(j), q_hi=torch.ones(j),
+              qdot=torch.tensor([[1.0, 2.0, 0.0]]), tau=torch.tensor([[3.0, 4.0, 0.0]]),
+              action=torch.ones(n, 2), prev_action=torch.zeros(n, 2), root_ang_vel=torch.tensor([[0.0, 0.0, 2.0]]),
+              root_lin_vel=torch.tensor([[1.0, 0.0, 0.0]]), feet_pos=torch.tensor([[[0.0, 0.15, 0.0], [0.0, -0.15, 0.0]]]))
+    p = g1_penalties(feet_quat=up, **kw)
+    assert p["torque_limits"].item() == 1 and p["dof_pos_limits"].item() == 1
+    assert p["energy"].item() == pytest.approx(math.hypot(3.0, 8.0)) and p["dof_vel"].item() == pytest.approx(5.0)
+    assert p["action_rate"].item() == 2 and p["torque"].item() == pytest.approx(5.0)
+    assert p["ang_vel"].item() == 4 and p["base_vel"].item() == 1
+    assert p["feet_distance"].item() == pytest.approx(0.0, abs=1e-6) and p["feet_orientation"].item() == pytest.approx(0)
+    pt = g1_penalties(feet_quat=tilt, **kw)
+    assert pt["feet_orientation"].item() == pytest.approx(math.sqrt(math.sin(0.5)), rel=1e-5)
+    w = TableCWeights()
+    total = 2 * 1 + 5 * 1 + 1e-4 * math.hypot(3, 8) + 4e-4 * 5 + 0.1 * 2 + 2e-3 * 5 + 0.01 * 4 + 0.1 * 1
+    assert table_c_factor(p, w).item() == pytest.approx(math.exp(-total), rel=1e-5)

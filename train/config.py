@@ -75,6 +75,7 @@ class ExpertConfig:
     torch_threads: int = 1  # torch beside busy simulator threads: 1 (measurements.md §6)
     sim_threads: int = 0  # simulator threads (0 = all CPUs)
     action_scale: float | None = None  # None: 1.5 rad per unit exp-map (humanoid), x 1 of 0.25 effort/kp (G1)
+    g1_table_c: bool = True  # G1: multiply the Table C regularisers into the reward (interprior.train.g1_terms)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     env: dict = field(default_factory=dict)  # overrides of interprior.sim.env.EnvConfig (nested dicts)

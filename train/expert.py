@@ -1,8 +1,9 @@
 """Stage I trainer: the InterMimic+ full-reference imitation expert with PPO (paper Sec. 3.2).
 
 Wires :mod:`interprior.sim` (HoiVecEnv with the expert reward ``r = r_track * r_energy * r_h + r_ter``, RSI with
-pose noise, sparse impulses, dynamics randomisation; actor input = x_t + the fully revealed future references at
-offsets {1, 2, 4, 16, L}) + :mod:`interprior.policies.expert` + :class:`interprior.train.ppo.InterMimicPPO`.
+pose noise, sparse impulses, dynamics randomisation (Table D for the G1, plus the Table C factor of
+:mod:`interprior.train.g1_terms`); actor input = x_t + the fully revealed future references at offsets
+{1, 2, 4, 16, L}) + :mod:`interprior.policies.expert` + :class:`interprior.train.ppo.InterMimicPPO`.
 
 Run folder ``out/``:
   * ``config.json``: the resolved :class:`~interprior.train.config.ExpertConfig` (also inside every checkpoint);
@@ -63,6 +64,10 @@ def build_expert_env(cfg: ExpertConfig, num_envs: int | None = None, env_overrid
     env_cfg = build_env_config(run_cfg, refs.embodiment)
     env_cfg = apply_overrides(env_cfg, {"seed": int(seed), **(env_overrides or {})}, "env_overrides")
     env = HoiVecEnv(scene, lib, env_cfg, make_action_map(scene, refs.embodiment, cfg.action_scale))
+    if refs.embodiment.startswith("g1") and cfg.g1_table_c:
+        from interprior.train.g1_terms import TableCVecEnv
+
+        return env, TableCVecEnv(env), refs
     return env, RslRlVecEnv(env, actor_goal="goal_full"), refs
 
 
