@@ -82,15 +82,17 @@ def bench_vertices(bm: BodyModel, frames: int, repeats: int, device: str) -> lis
     pose = rng.normal(0, 0.4, (frames, bm.num_joints, 3))
     trans = rng.normal(size=(frames, 3))
     betas = rng.normal(size=bm.num_betas)
+    body_only = pose.copy()
+    body_only[:, 22:] = 0.0  # OMOMO-style: hands, jaw and eyes at zero
     rows = []
-    for corr in (True, False):
-        for chunk in (64, 256):
-            dt, cpu = _best(lambda c=corr, k=chunk: bm.vertices(pose, trans, betas, pose_correctives=c, chunk=k,
-                                                           device=device), repeats)
-            rows.append({"name": f"vertices {bm.model_type} V={bm.arrays.v_template.shape[0]}, "
-                                 f"correctives={'on' if corr else 'off'}, chunk {chunk}, {device}",
-                         "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "cpu_seconds": cpu,
-                         "frames_per_cpu_s": frames / cpu, "target": 5e3})
+    for label, p, corr in (("full pose, correctives on", pose, True),
+                           ("body-only pose (hands/face 0), correctives on", body_only, True),
+                           ("full pose, correctives off", pose, False)):
+        dt, cpu = _best(lambda p=p, c=corr: bm.vertices(p, trans, betas, pose_correctives=c, device=device),
+                        repeats)
+        rows.append({"name": f"vertices {bm.model_type} V={bm.arrays.v_template.shape[0]}, {label}, {device}",
+                     "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "cpu_seconds": cpu,
+                     "frames_per_cpu_s": frames / cpu, "target": 5e3})
     return rows
 
 
@@ -112,7 +114,7 @@ def main() -> None:
             root = tmp
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            bm = BodyModel.load("smplx", "neutral", root, num_betas=10)
+            bm = BodyModel.load("smplx", "neutral", root, num_betas=10, flat_hand_mean=True)
         rows += bench_vertices(bm, args.vframes, args.repeats, args.device)
     from rich.console import Console
     from rich.table import Table

@@ -309,3 +309,18 @@ def test_smplx_module_from_sanitised_arrays(synth_dir, tmp_path, model_type, gen
     betas = np.linspace(-1, 1, 10)
     ref, _ = _smplx_joints(model, pose, betas, np.zeros((2, 3)), model_type)
     assert np.abs(bm.forward(pose, None, betas)[0] - ref[:, : bm.num_joints]).max() < 1e-5
+
+
+def test_humanoid_bodies_from_model_files_equal_reordered_joints(synth_dir):
+    from interprior.body_models import smpl_to_humanoid_bodies
+    from interprior.geometry.rotations import quat_conjugate, quat_mul
+
+    bm = BodyModel.load("smplx", "female", synth_dir, num_betas=10)
+    rng = np.random.default_rng(9)
+    pose, trans, betas = rng.normal(0, 0.5, (5, 55, 3)), rng.normal(size=(5, 3)), rng.normal(size=10)
+    bp, bq = smpl_to_humanoid_bodies(pose, trans, betas, body_model=bm)
+    j, q = bm.forward(pose, trans, betas)
+    idx = sk.SMPLX_TO_INTERMIMIC
+    np.testing.assert_allclose(bp, j[:, idx], atol=1e-12)
+    u_inv = np.broadcast_to(quat_conjugate(sk.UPRIGHT_QUAT_WXYZ), (5, 52, 4))
+    np.testing.assert_allclose(bq, quat_mul(q[:, idx], u_inv), atol=1e-12)

@@ -61,21 +61,22 @@ def smpl_to_humanoid_bodies(pose, trans, betas=None, *, model_type: str = "smplx
     if model_type not in sk.TO_INTERMIMIC:
         raise ValueError(f"the humanoid needs SMPL-H or SMPL-X parameters, got model_type={model_type!r}")
     pose = np.asarray(pose, dtype=np.float64)
-    if rest_joints is not None:
-        if body_model is not None:
-            pose = body_model._with_mean(pose)
-        joints, grot = forward_kinematics(pose, rest_joints, sk.PARENTS[model_type], trans, dtype=dtype)
-    elif body_model is not None:
-        joints, grot = body_model.forward(pose, trans, betas, dtype=dtype)
+    if body_model is not None:
+        pose = body_model._with_mean(pose)  # the model's hand-mean setting, as in BodyModel.forward
+        rest = body_model.rest_joints(betas) if rest_joints is None else rest_joints
+    elif rest_joints is not None:
+        rest = rest_joints
     else:
         warnings.warn(f"smpl_to_humanoid_bodies: no body model given, using the beta = 0 mean-shape {model_type} "
                       "skeleton", stacklevel=2)
-        joints, grot = forward_kinematics(pose, sk.mean_shape_rest_joints(model_type), sk.PARENTS[model_type],
-                                          trans, dtype=dtype)
+        rest = sk.mean_shape_rest_joints(model_type)
+    # InterMimic order is itself a parents-first order of the same tree (jaw/eyes are leaves and drop out), so FK
+    # runs directly on the reordered inputs and needs no gather of its outputs
     idx = sk.TO_INTERMIMIC[model_type]
-    g = grot[:, idx]
-    body_quat = (g.reshape(-1, 4) @ _RIGHT_U_INV.astype(g.dtype)).reshape(g.shape)  # one GEMM over all bodies
-    return joints[:, idx], body_quat
+    joints, grot = forward_kinematics(pose[:, idx], np.asarray(rest, dtype=np.float64)[idx], sk.INTERMIMIC_PARENTS,
+                                      trans, dtype=dtype)
+    body_quat = (grot.reshape(-1, 4) @ _RIGHT_U_INV.astype(grot.dtype)).reshape(grot.shape)  # one GEMM
+    return joints, body_quat
 
 
 def humanoid_rest_offsets(rest_joints, model_type: str = "smplx") -> np.ndarray:
