@@ -64,6 +64,20 @@ def transform_params(pose: np.ndarray, trans: np.ndarray, j0: np.ndarray, G: np.
     return apply_world_transform(pose, trans, None, G, d, j0=j0)
 
 
+def decode_pca_hands(model_type: str, gender: str, body_models_dir: str | None, num_betas: int,
+                     pose: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray | None:
+    """``pose`` (T, J, 3) with its hand joints set from PCA coefficients ``left``/``right`` (T, K) through the
+    model's hand basis (mean not added: the forward pass adds it); None without model files."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeanShapeWarning)
+        bm = BodyModel.load(model_type, gender, body_models_dir, num_betas=num_betas, flat_hand_mean=False,
+                            use_pca=True, num_pca_comps=int(left.shape[1]))
+    if bm.skeleton_kind != "model":
+        return None
+    T = pose.shape[0]
+    return bm.full_pose(pose[:, 0], pose[:, 1:22].reshape(T, 63), left, right)
+
+
 def vertex_min_z(bm: BodyModel, pose: np.ndarray, trans: np.ndarray, betas: np.ndarray,
                  stride: int = 1) -> np.ndarray:
     """Per-frame lowest body-vertex height (T',) m (frames ``::stride``); needs model files."""

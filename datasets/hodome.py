@@ -25,7 +25,7 @@ from interprior.errors import InputError
 from interprior.geometry import rotations as R
 from interprior.reference.schema import SequenceMeta
 
-from .body import rest_joints
+from .body import decode_pca_hands, rest_joints
 from .common import (
     RX_PLUS_90,
     Converted,
@@ -156,7 +156,12 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         pose = np.zeros((T, 52, 3))
         pose[:, : poses.shape[1] // 3] = poses.reshape(T, -1, 3)
         if poses.shape[1] == 66 and a["handl"].shape[1]:
-            notes.append("12-PCA hands need MANO files to decode: hands left at rest")
+            decoded = decode_pca_hands("smplh", "neutral", options.body_models_dir, 16, pose, a["handl"], a["handr"])
+            if decoded is None:
+                notes.append("12-PCA hands need MANO files to decode: hands left at rest")
+            else:
+                pose = decoded
+                notes.append(f"hands decoded from {a['handl'].shape[1]} PCA coefficients (MANO basis)")
         rest, kind = rest_joints("smplh", "neutral", betas, options.body_models_dir, flat_hand_mean=False)
         j0 = rest[0]
         rh = R.axis_angle_to_matrix(as_array(a["Rh"], where, "annots[0].Rh", (T, 3)))

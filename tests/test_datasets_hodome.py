@@ -101,3 +101,23 @@ def test_bad_inputs(tmp_path, case):
         assert exc.value.path == str(first)
     if case == "missing":
         assert exc.value.field == "annots[0].Th"
+
+
+@pytest.mark.slow  # an 85 MB synthetic SMPL-H file + LBS
+def test_legacy_pca_hands_decoded_with_model_files(tmp_path):
+    from interprior.body_models import BodyModel, write_synthetic_model
+
+    write_synthetic_model(tmp_path / "models", "smplh", "neutral")
+    write_hodome_legacy(tmp_path, num_frames=12)
+    for f in (tmp_path / "mocap/subject01_baseball/smplh").glob("*.json"):
+        d = json.loads(f.read_text())
+        d["annots"][0]["handl"] = [[0.5] + [0.0] * 11]  # first PCA component of the left hand only
+        f.write_text(json.dumps(d))
+    o = ConvertOptions(body_models_dir=str(tmp_path / "models"))
+    conv = hodome.convert(hodome.discover(tmp_path, o)[0], o)
+    (seq,) = conv.sequences
+    bm = BodyModel.load("smplh", "neutral", tmp_path / "models", num_betas=16)
+    comp = bm.arrays.hands_components[0][0]  # (45,)
+    np.testing.assert_allclose(seq.human.smpl_pose[:, 22:37].reshape(-1, 45), np.tile(0.5 * comp, (6, 1)), atol=1e-5)
+    np.testing.assert_allclose(seq.human.smpl_pose[:, 37:], 0.0, atol=1e-7)
+    assert any("PCA coefficients" in n for n in conv.notes) and seq.meta.extra["skeleton_kind"] == "model"
