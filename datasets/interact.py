@@ -4,7 +4,7 @@ The world is y-up with the floor at y = 0 (``G = Rx(+90°)``; the floor is kept,
 at the vertex centroid of the metric ``objects/<name>/<name>.obj`` (re-centred exactly here). The body model
 follows the dataset folder (formats.md §4.2 table): BEHAVE SMPL-H/10, NeuralDome and IMHD SMPL-H/16, OMOMO
 SMPL-X/16 (its 156-vector is ``[root, body, 90 zeros]`` in SMPL-H layout), CHAIRS SMPL-X/10, InterCap SMPL-X/10
-with 12-PCA hands (not decodable without MANO: hands left at rest, noted). GRAB (per-subject ``vtemp``) is refused.
+with 12-PCA hands (decoded through the model's hand basis with ``--body-models``; otherwise left at rest, noted). GRAB (per-subject ``vtemp``) is refused.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from interprior.errors import InputError
 from interprior.geometry import rotations as R
 from interprior.reference.schema import SequenceMeta
 
-from .body import rest_joints
+from .body import decode_pca_hands, rest_joints
 from .common import (
     RX_PLUS_90,
     Converted,
@@ -124,8 +124,13 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
     if model == "smplx":
         pose = np.zeros((T, 55, 3))
         pose[:, :22] = p52[:, :22]
-        if hands == "pca12":
-            notes.append("12-PCA hands cannot be decoded without MANO files: hands at rest")
+        if hands == "pca12":  # InterCap: 12 PCA coefficients per hand at 66:78 and 78:90, flat mean
+            decoded = decode_pca_hands("smplx", gender, options.body_models_dir, nb, pose, poses[:, 66:78],
+                                       poses[:, 78:90])  # fmt: skip
+            if decoded is None:
+                notes.append("12-PCA hands cannot be decoded without model files: hands at rest")
+            else:
+                pose = decoded
         elif hands != "none":
             pose[:, 25:55] = p52[:, 22:52]
     else:
