@@ -162,3 +162,52 @@ def summarize(per_sequence: dict[str, dict]) -> dict:
         v, ww = np.array([a for a, _ in vals]), np.array([b for _, b in vals])
         out[k] = float(v.max()) if "_max_" in k or k.startswith("max_") else float((v * ww).sum() / ww.sum())
     return out
+
+
+#: Thresholds above which :func:`quality_issues` warns (fractions of frames, metres, rad/s).
+QUALITY_LIMITS = {"pen_floor_frac": 0.05, "pen_object_frac": 0.10, "limit_violation_frac": 0.0,
+                  "self_collision_frac": 0.20, "max_dof_vel_rad_s": 30.0, "foot_sliding_frac": 0.10,
+                  "contact_error_m": 0.05}  # fmt: skip
+
+
+def file_metrics(path, sequence_ids: list[str] | None = None) -> dict[str, dict]:
+    """Metrics of every robot sequence of reference file ``path`` (for ``interprior validate``): the
+    robot-only ones recomputed now (:func:`robot_metrics`, object SDF from the file's object mesh) merged over
+    the source-relative ones the retargeter stored in ``meta.extra["retarget_metrics"]``.  Non-robot sequences
+    are skipped."""
+    import json
+
+    from interprior.reference.io import open_reference
+    from interprior.retarget.keypoints import _MAPS
+    from interprior.retarget.robot import load_robot, object_sdf_grid
+
+    out: dict[str, dict] = {}
+    grids: dict = {}
+    with open_reference(path) as ref:
+        embs = ref.embodiments
+        for sid in sequence_ids or ref.sequence_ids:
+            meta = ref.meta(sid)
+            emb = embs.get(meta.embodiment)
+            if emb is None or emb.kind not in _MAPS:
+                continue
+            seq = ref.read_sequence(sid)
+            robot = load_robot(meta.embodiment)
+            oid = meta.object_id
+            if oid and oid not in grids:
+                mesh = ref.object(oid)
+                grids[oid] = object_sdf_grid(mesh) if mesh is not None else None
+            stored = json.loads((meta.extra or {}).get("retarget_metrics", "{}"))
+            out[sid] = {**stored, **robot_metrics(seq, robot, grids.get(oid))}
+    return out
+
+
+def quality_issues(metrics: dict, limits: dict | None = None) -> list[tuple[str, str, str]]:
+    """``(level, metric, message)`` for every metric over its limit (:data:`QUALITY_LIMITS`); joint-limit
+    violations are errors, the rest warnings."""
+    out = []
+    for k, lim in (limits or QUALITY_LIMITS).items():
+        v = metrics.get(k)
+        if v is not None and v > lim:
+            level = "error" if k == "limit_violation_frac" else "warning"
+            out.append((level, k, f"{k} = {v:.4g} exceeds {lim:g}"))
+    return out
