@@ -129,6 +129,12 @@ def test_missing_mesh_and_malicious_pickle(omomo_tree, tmp_path):
         _convert_all(bad, split="train")
     assert "largebox_cleaned_simplified.obj" in exc.value.path
 
+    pfile = bad / "train_diffusion_manip_seq_joints24.p"  # a truncated joblib file
+    pfile.write_bytes(pfile.read_bytes()[: pfile.stat().st_size // 2])
+    with pytest.raises(InputError) as exc:
+        _convert_all(bad, split="train")
+    assert exc.value.path == str(pfile)
+
     evil = tmp_path / "evil"
     evil.mkdir()
     marker = tmp_path / "pwned"
