@@ -324,3 +324,15 @@ def test_humanoid_bodies_from_model_files_equal_reordered_joints(synth_dir):
     np.testing.assert_allclose(bp, j[:, idx], atol=1e-12)
     u_inv = np.broadcast_to(quat_conjugate(sk.UPRIGHT_QUAT_WXYZ), (5, 52, 4))
     np.testing.assert_allclose(bq, quat_mul(q[:, idx], u_inv), atol=1e-12)
+
+
+def test_vertex_path_without_numba_matches(synth_dir, monkeypatch):
+    """The scipy/einsum skinning fallback (no numba) gives the same vertices as the fused kernel."""
+    import interprior.body_models.lbs as lbs
+
+    bm = BodyModel.load("smpl", "neutral", synth_dir)
+    pose = np.random.default_rng(10).normal(0, 0.5, (4, 24, 3))
+    fast, _ = bm.vertices(pose, chunk=3)
+    monkeypatch.setattr(lbs, "_skin_kernel", lambda: None)
+    slow, _ = bm.vertices(pose, chunk=3)
+    np.testing.assert_allclose(fast, slow, atol=1e-6)
