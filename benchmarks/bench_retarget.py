@@ -96,12 +96,12 @@ def main() -> None:
     for method in ("gmr", "ours"):
         rows[method], per[method] = run_method(method, seqs, objs, grids, args.reps)
     table = Table(title=f"retarget to G1: {len(seqs)} sequences, {rows['ours']['frames']} frames (CPU s, 1 thread)")
-    table.add_column("method")
+    table.add_column("metric")
+    table.add_column("GMR-style mink", justify="right")
+    table.add_column("ours (batched GN)", justify="right")
     for c in COLUMNS:
-        table.add_column(c.replace("_", " "), justify="right")
-    for method, r in rows.items():
-        table.add_row("GMR-style mink" if method == "gmr" else "ours (batched GN)",
-                      *[f"{r[c]:.4g}" if isinstance(r.get(c), float) else str(r.get(c)) for c in COLUMNS])
+        table.add_row(c, *[f"{rows[m][c]:.4g}" if isinstance(rows[m].get(c), float) else str(rows[m].get(c))
+                           for m in ("gmr", "ours")])  # fmt: skip
     Console().print(table)
     Console().print(f"object SDF grids (once per object, shared by both): {t_grid:.2f} CPU s for {len(grids)} objects")
     out = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),

@@ -53,9 +53,13 @@ def height_from_betas(betas: np.ndarray | None, gender: str = "neutral") -> floa
     if betas is None:
         return None
     try:
+        import warnings
+
         from interprior.body_models import BodyModel  # type: ignore[attr-defined]
 
-        model = BodyModel.load("smplx", gender, num_betas=int(np.asarray(betas).shape[-1]))
+        with warnings.catch_warnings():  # no model files -> the mean-shape fallback warns; we return None then
+            warnings.simplefilter("ignore")
+            model = BodyModel.load("smplx", gender, num_betas=int(np.asarray(betas).shape[-1]))
         if getattr(model, "skeleton_kind", "mean_shape") != "model":
             return None
         zeros = np.zeros((1, len(model.joint_names) if hasattr(model, "joint_names") else 55, 3))
