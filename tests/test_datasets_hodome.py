@@ -121,3 +121,21 @@ def test_legacy_pca_hands_decoded_with_model_files(tmp_path):
     np.testing.assert_allclose(seq.human.smpl_pose[:, 22:37].reshape(-1, 45), np.tile(0.5 * comp, (6, 1)), atol=1e-5)
     np.testing.assert_allclose(seq.human.smpl_pose[:, 37:], 0.0, atol=1e-7)
     assert any("PCA coefficients" in n for n in conv.notes) and seq.meta.extra["skeleton_kind"] == "model"
+
+
+@pytest.mark.parametrize("case,field", [("missing", "transl"), ("rotation", "object_R"), ("betas", "betas")])
+def test_ground_npz_bad_inputs(tmp_path, case, field):
+    write_hodome_ground(tmp_path, num_frames=10)
+    hp, op = tmp_path / "smplx" / "subject02_box.npz", tmp_path / "object" / "subject02_box.npz"
+    h, o = dict(np.load(hp)), dict(np.load(op))
+    if case == "missing":
+        del h["transl"]
+    elif case == "rotation":
+        o["object_R"] = o["object_R"] * 2.0
+    elif case == "betas":
+        h["betas"] = np.zeros((1, 16), np.float32)
+    np.savez(hp, **h)
+    np.savez(op, **o)
+    with pytest.raises(InputError) as exc:
+        _one(tmp_path, "ground")
+    assert exc.value.field == field

@@ -92,3 +92,13 @@ def test_split_without_an_official_list_is_refused(tmp_path):
         interact.discover(tmp_path / "behave", ConvertOptions(split="test"))
     assert exc.value.field == "split"
     assert len(interact.discover(tmp_path / "behave", ConvertOptions())) == 1
+
+
+def test_intercap_pca_hands_without_model_files_are_noted_and_left_at_rest(tmp_path):
+    write_interact(tmp_path, "behave", num_sequences=1, num_frames=10)  # SMPL-X/10 layout is what InterCap uses
+    (tmp_path / "behave").rename(tmp_path / "intercap")
+    o = ConvertOptions()
+    conv = interact.convert(interact.discover(tmp_path / "intercap", o)[0], o)
+    (seq,) = conv.sequences
+    assert seq.human.smpl_pose.shape == (10, 55, 3) and not np.any(seq.human.smpl_pose[:, 22:])
+    assert any("PCA" in n for n in conv.notes) and seq.meta.extra["smpl_model"] == "smplx"
