@@ -252,3 +252,23 @@ def test_env_impulses_and_dynamics_change_the_rollout(g1_scene):
         runs[name] = env.read_state()
     assert (runs["pushed"].body_pos[:, 0] - runs["plain"].body_pos[:, 0]).abs().max() > 0.01
     assert (runs["random"].body_pos - runs["plain"].body_pos).abs().max() > 1e-4
+
+
+def test_mesh_object_scene_matches_box():
+    """A reference mesh put in through the ``add_to_spec`` hook behaves like the exact box it describes."""
+    from interprior.procedural import walk_and_lift
+    from interprior.sim.mesh_object import MeshObject
+
+    _, mesh, _ = walk_and_lift()
+    half = (mesh.vertices.max(0) - mesh.vertices.min(0)) / 2
+    scenes = {"mesh": build_embodiment_scene("g1", MeshObject.from_reference(mesh)),
+              "box": build_embodiment_scene("g1", BoxObject(tuple(float(x) for x in half)))}
+    m_mesh, m_box = scenes["mesh"].model, scenes["box"].model
+    ob = scenes["mesh"].object_body_id
+    assert m_mesh.body_mass[ob] == pytest.approx(m_box.body_mass[scenes["box"].object_body_id], rel=1e-3)
+    pts = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, float(half[2]) + 0.05]])
+    from interprior.geometry.sdf import query_sdf
+
+    d_mesh, _ = query_sdf(scenes["mesh"].sdf, pts)
+    d_box, _ = query_sdf(scenes["box"].sdf, pts)
+    torch.testing.assert_close(d_mesh, d_box, atol=0.01, rtol=0)

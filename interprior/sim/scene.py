@@ -145,7 +145,8 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
       robot_spec: the embodiment's ``mujoco.MjSpec`` (free root joint, no floor), e.g. from
         ``get_embodiment(name).build_spec()``; it is modified in place.
       body_names: the embodiment's bodies in observation order (52 for the humanoid, 39 for ``g1_39``).
-      obj: a :class:`BoxObject`, an object asset (put into the spec with
+      obj: a :class:`BoxObject`, any object with ``add_to_spec(spec, body_name, cfg)`` and ``sdf_grid()`` (e.g.
+        :class:`interprior.sim.mesh_object.MeshObject`), an object asset (put into the spec with
         ``interprior.assets_pipeline.add_object_body(spec, asset, name="object", density, friction)``), or None
         (no object: tests of the robot alone).
       sdf: the object's SDF grid (object frame); a box computes its own exact grid when None.
@@ -172,6 +173,10 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
         obj.add_to_spec(spec, OBJECT_BODY, cfg)
         sdf = sdf if sdf is not None else obj.sdf_grid()
         name = obj.name
+    elif obj is not None and hasattr(obj, "add_to_spec"):  # e.g. interprior.sim.mesh_object.MeshObject
+        obj.add_to_spec(spec, OBJECT_BODY, cfg)
+        sdf = sdf if sdf is not None else obj.sdf_grid()
+        name = getattr(obj, "name", "object")
     elif obj is not None:
         from interprior.assets_pipeline import add_object_body
 
