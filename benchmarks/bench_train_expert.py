@@ -57,6 +57,8 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=128)
     ap.add_argument("--lr", type=float, default=1e-4)
     ap.add_argument("--epochs", type=int, default=3, help="PPO epochs per iteration (InterMimic: 6)")
+    ap.add_argument("--action-mode", default="residual", choices=["absolute", "residual"],
+                    help="PD targets absolute (paper) or reference-relative (fewer samples to a usable policy)")
     ap.add_argument("--out", default=str(REPO / "runs" / "bench_expert"))
     ap.add_argument("--sequence", default="OMOMO_new/sub2_largetable_000.pt")
     args = ap.parse_args()
@@ -75,10 +77,11 @@ def main() -> None:
     corpus = convert_fixture(out / "corpus.h5", args.sequence)
     cfg = apply_overrides(ExpertConfig(), {"corpus": str(corpus), "out": str(out / "run"), "num_envs": args.envs,
                                            "max_iterations": 100000, "max_minutes": args.minutes,
-                                           "save_interval": 10,
+                                           "save_interval": 10, "action_mode": args.action_mode,
                                            "ppo": {"learning_rate": args.lr, "num_learning_epochs": args.epochs}})
     console.print(f"[bold]bench_train_expert[/]: {args.sequence}, {args.envs} envs, {args.minutes:g} min; "
-                  f"changed from Table B / InterMimic: learning_rate {args.lr:g} (2e-5), epochs {args.epochs} (6)")
+                  f"changed from Table B / InterMimic: learning_rate {args.lr:g} (2e-5), epochs {args.epochs} (6), "
+                  f"action_mode {args.action_mode} (absolute)")
     tr = ExpertTrainer(cfg, console=console)
     tr.save()  # iteration 0 = the untrained policy
     untrained = evaluate_expert(cfg.out, corpus, out=out / "eval_untrained", render=False, console=console)
@@ -97,6 +100,7 @@ def main() -> None:
     res = {
         "sequence": args.sequence, "envs": args.envs, "minutes": wall / 60, "iterations": summary["iterations"],
         "env_steps": summary["env_steps"], "learning_rate": args.lr, "epochs": args.epochs,
+        "action_mode": args.action_mode,
         "load_average_at_end": __import__("os").getloadavg()[0],
         "train_episode_length": {"untrained": first["episode_length"], "trained": mean(tail, "episode_length")},
         "train_track_reward": {"untrained": first["track"], "trained": mean(tail, "track")},

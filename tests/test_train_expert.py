@@ -179,3 +179,24 @@ def test_g1_expert_iteration(tmp_path):
     s = tr.train()
     assert s["iterations"] == 1 and np.isfinite(s["last"]["reward"])
     assert 0 < s["last"]["reward_table_c"] <= 1 and s["last"]["table_c_feet_orientation"] >= 0  # Table C active
+
+
+def test_residual_action_map_targets_next_reference_frame(demo_corpus, tmp_path):
+    from interprior.train.expert import build_expert_env
+
+    cfg = tiny_cfg(demo_corpus, tmp_path / "res", action_mode="residual", residual_scale=0.25)
+    env, _, _ = build_expert_env(cfg, 3)
+    env.seq[:] = 0
+    env.t[:] = torch.tensor([0, 5, 191])  # t + 1 = 192 is clipped to the sequence's final frame (191)
+    sc, lib = env.scene, env.lib
+    ctrl = env.action_map(torch.zeros(3, 153))
+    want = lib.qpos[[1, 6, 191]][:, sc.actuator_qpos_adr]
+    assert int(lib.seq_len[0]) == 192
+    np.testing.assert_allclose(ctrl.numpy(), np.clip(want, *sc.model.actuator_ctrlrange.T), atol=1e-6)
+    a = torch.zeros(3, 153)
+    a[:, 10] = 1.0
+    d = (env.action_map(a) - ctrl)[:, 10]
+    hi = sc.model.actuator_ctrlrange[10, 1]
+    assert torch.all(((d - 0.25).abs() < 1e-6) | (ctrl[:, 10] + 0.25 > hi))  # 0.25 rad per unit
+    with pytest.raises(Exception, match="action_mode"):
+        build_expert_env(tiny_cfg(demo_corpus, tmp_path / "bad", action_mode="relative"), 1)

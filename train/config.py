@@ -75,6 +75,8 @@ class ExpertConfig:
     torch_threads: int = 1  # torch beside busy simulator threads: 1 (measurements.md §6)
     sim_threads: int = 0  # simulator threads (0 = all CPUs)
     action_scale: float | None = None  # None: 1.5 rad per unit exp-map (humanoid), x 1 of 0.25 effort/kp (G1)
+    action_mode: str = "absolute"  # absolute PD targets (paper) | residual: q_ref(t+1) + residual_scale * a
+    residual_scale: float = 0.5  # rad per unit action in residual mode (G1: x 0.25 effort/kp)
     g1_table_c: bool = True  # G1: multiply the Table C regularisers into the reward (interprior.train.g1_terms)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)

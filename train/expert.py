@@ -28,6 +28,8 @@ import torch
 from interprior.train.config import ExpertConfig, build_env_config
 from interprior.train.ddp import DistInfo, any_rank
 
+from interprior.errors import InputError
+
 CKPT_RE = re.compile(r"model_(\d+)\.pt$")
 
 
@@ -63,7 +65,17 @@ def build_expert_env(cfg: ExpertConfig, num_envs: int | None = None, env_overrid
     run_cfg = cfg.resolve(num_envs)
     env_cfg = build_env_config(run_cfg, refs.embodiment)
     env_cfg = apply_overrides(env_cfg, {"seed": int(seed), **(env_overrides or {})}, "env_overrides")
-    env = HoiVecEnv(scene, lib, env_cfg, make_action_map(scene, refs.embodiment, cfg.action_scale))
+    if cfg.action_mode == "residual":
+        from interprior.train.references import make_residual_action_map
+
+        amap = make_residual_action_map(scene, lib, refs.embodiment, cfg.residual_scale)
+    elif cfg.action_mode == "absolute":
+        amap = make_action_map(scene, refs.embodiment, cfg.action_scale)
+    else:
+        raise InputError("config", "action_mode", f"expected absolute | residual, got {cfg.action_mode!r}")
+    env = HoiVecEnv(scene, lib, env_cfg, amap)
+    if cfg.action_mode == "residual":
+        amap.bind(env)
     if refs.embodiment.startswith("g1") and cfg.g1_table_c:
         from interprior.train.g1_terms import TableCVecEnv
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from interprior.errors import InputError
 
@@ -122,3 +123,46 @@ def make_action_map(scene, embodiment: str, action_scale: float | None = None):
     names = [m.joint(int(j)).name for j in m.actuator_trnid[:, 0]]
     stand = np.array([C.STAND_JOINT_POS.get(n, 0.0) for n in names])
     return action_map_for(scene, "joint", scale=action_scale * 0.25 * effort / np.maximum(kp, 1e-6), offset=stand)
+
+
+class ResidualActionMap:
+    """Reference-relative PD targets: ``ctrl = q_ref(t + 1) + scale * a`` (hinge angles, rad, clipped to the
+    actuator ranges), where ``q_ref`` is the reference's joint configuration one control step ahead of each env.
+
+    The same policy class as absolute targets (the expert sees the full future reference either way), but the
+    untrained policy already holds the reference pose, which shortens Stage I on small compute.  ``bind(env)``
+    gives it the env's (sequence, frame) counters; call it before ``env.step`` (the env does).
+    """
+
+    def __init__(self, lib, scene, scale):
+        m = scene.model
+        self.lib, self.adr = lib, scene.actuator_qpos_adr
+        self.scale = torch.as_tensor(np.broadcast_to(scale, (m.nu,)).copy(), dtype=torch.float32)
+        lim = m.actuator_ctrllimited.astype(bool)
+        self.lo = torch.as_tensor(np.where(lim, m.actuator_ctrlrange[:, 0], -np.inf), dtype=torch.float32)
+        self.hi = torch.as_tensor(np.where(lim, m.actuator_ctrlrange[:, 1], np.inf), dtype=torch.float32)
+        self.env = None
+
+    @property
+    def action_dim(self) -> int:
+        return int(len(self.scale))
+
+    def bind(self, env) -> ResidualActionMap:
+        self.env = env
+        return self
+
+    def __call__(self, action) -> torch.Tensor:
+        a = torch.as_tensor(action, dtype=torch.float32).reshape(len(self.env.seq), -1)
+        idx = self.lib.global_index(self.env.seq, self.env.t + 1).numpy()
+        ref = torch.as_tensor(self.lib.qpos[idx][:, self.adr], dtype=torch.float32)
+        return torch.minimum(torch.maximum(ref + self.scale * a, self.lo), self.hi)
+
+
+def make_residual_action_map(scene, lib, embodiment: str, residual_scale: float = 0.5) -> ResidualActionMap:
+    """Humanoid: ``residual_scale`` rad per unit on every hinge; G1: ``residual_scale`` x 0.25 effort / kp."""
+    m = scene.model
+    if embodiment.startswith("g1"):
+        kp = m.actuator_gainprm[:, 0]
+        effort = m.jnt_actfrcrange[m.actuator_trnid[:, 0], 1]
+        return ResidualActionMap(lib, scene, residual_scale * 0.25 * effort / np.maximum(kp, 1e-6))
+    return ResidualActionMap(lib, scene, residual_scale)
