@@ -336,3 +336,18 @@ def test_vertex_path_without_numba_matches(synth_dir, monkeypatch):
     monkeypatch.setattr(lbs, "_skin_kernel", lambda: None)
     slow, _ = bm.vertices(pose, chunk=3)
     np.testing.assert_allclose(fast, slow, atol=1e-6)
+
+
+def test_smplh_npz_16_betas(tmp_path):
+    """AMASS-style SMPL-H npz with 16 shape components: all 16 betas are used (smplx would truncate to 10)."""
+    from interprior.body_models.model_files import read_model_arrays
+
+    path = write_synthetic_model(tmp_path, "smplh", "female", "npz")
+    raw = read_model_arrays(path)
+    assert raw["shapedirs"].shape == (6890, 3, 16)
+    bm = BodyModel.load("smplh", "female", tmp_path, num_betas=16)
+    betas = np.zeros(16)
+    betas[12] = 3.0  # a component beyond the first 10
+    expect = raw["J_regressor"] @ (raw["v_template"] + raw["shapedirs"] @ betas)
+    np.testing.assert_allclose(bm.rest_joints(betas), expect, atol=1e-12)
+    assert np.abs(expect - raw["J_regressor"] @ raw["v_template"]).max() > 1e-3
