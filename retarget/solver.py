@@ -57,6 +57,7 @@ class SolverConfig:
     limit_margin: float = 1e-4  # rad inside the joint range
     w_limit: float = 3.0
     limit_band: float = 0.02  # rad
+    cg_iterations: int = 20  # PCG iterations per Gauss-Newton step (8 during the warm-up)
     float32: bool = True  # kinematics and Jacobians in float32 (normal equations accumulate in float64)
 
 
@@ -370,7 +371,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         sg = _smooth_grad(xd, mv_t, ma_t)
         log.append(ne.cost + float((xd * sg).sum()))
         H = ne.H + cfg.damping * torch.eye(n, dtype=torch.float64)
-        d, cg_it = _solve_pcg(H.numpy(), (ne.g + sg).numpy(), mv, ma)
+        d, cg_it = _solve_pcg(H.numpy(), (ne.g + sg).numpy(), mv, ma, max_iter=cfg.cg_iterations if full else 8)
         d = torch.from_numpy(d).to(DT)
         cg.append(cg_it)
         norm = (d * d).sum(-1, keepdim=True).sqrt()
