@@ -20,7 +20,6 @@ import platform
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from interprior.atomic import atomic_write_text
@@ -82,10 +81,9 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(1)
+    from interprior.retarget.robot import load_robot, object_sdf_grid
     from rich.console import Console
     from rich.table import Table
-
-    from interprior.retarget.robot import load_robot, object_sdf_grid
 
     seqs, objs = load_inputs(args.only_intermimic)
     load_robot("g1")

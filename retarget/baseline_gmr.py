@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from interprior.retarget.robot import RobotModel
 
 from interprior.geometry import rotations as R
 from interprior.reference.schema import Sequence
-from interprior.retarget.robot import RobotModel
 
 #: (G1 frame, human body, scale group, table-1 (pos, rot) weights, table-2 (pos, rot) weights); GMR smplx_to_g1.json
 GMR_TABLE = (

@@ -22,13 +22,13 @@ def register(app: typer.Typer) -> None:
         batch_frames: int = typer.Option(3000, "--batch-frames", help="Frames solved together per task."),
     ) -> None:
         """Retarget human references to a robot, keeping hand-object contact and planted feet."""
+        from interprior.retarget.pipeline import RetargetConfig, retarget_file
+        from interprior.retarget.scaling import ScalingConfig
         from rich.console import Console
         from rich.table import Table
 
         from interprior.errors import InputError
         from interprior.jobs import print_summary
-        from interprior.retarget.pipeline import RetargetConfig, retarget_file
-        from interprior.retarget.scaling import ScalingConfig
 
         cfg = RetargetConfig(robot=to, method=method, batch_frames=batch_frames,
                              scaling=ScalingConfig(mode=scale_mode, subject_height=subject_height))  # fmt: skip

@@ -50,9 +50,10 @@ def render_side_by_side(human, human_parents, robot, robot_parents, mesh, out: s
 
 def stage_retarget(ctx) -> str:
     """interprior retarget on the demo reference -> demo_out/g1_reference.h5 (+ report) and g1_retarget.png."""
+    from interprior.retarget.pipeline import retarget_file
+
     from interprior.embodiments import get_embodiment
     from interprior.reference.io import open_reference
-    from interprior.retarget.pipeline import retarget_file
 
     src = ctx.artifacts["reference"]
     out = ctx.out / "g1_reference.h5"

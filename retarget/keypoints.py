@@ -103,7 +103,7 @@ def _hand_bodies(s: str, side: str) -> tuple[str, ...]:
 
 def _g1_keypoints() -> tuple[Keypoint, ...]:
     rows = [Keypoint("pelvis", ("Pelvis", "pelvis"), "pelvis", w_xy=2.0, w_z=2.0)]
-    for side, sy in (("left", 1.0), ("right", -1.0)):
+    for side in ("left", "right"):
         rows += [
             Keypoint(f"{side}_hip", _lr(side, "Hip", "hip"), f"{side}_hip_roll_link", w_xy=0.5, w_z=0.5,
                      parent="pelvis", rigid=True),

@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from interprior.retarget import kinematics as K
+from interprior.retarget.robot import RobotModel, sdf_function
 
 from interprior.geometry import rotations as R
 from interprior.reference.schema import Sequence
-from interprior.retarget import kinematics as K
-from interprior.retarget.robot import RobotModel, sdf_function
 
 PEN_TOL = 0.01  # m
 SLIDE_TOL = 0.01  # m per frame
@@ -177,9 +177,10 @@ def file_metrics(path, sequence_ids: list[str] | None = None) -> dict[str, dict]
     are skipped."""
     import json
 
-    from interprior.reference.io import open_reference
     from interprior.retarget.keypoints import _MAPS
     from interprior.retarget.robot import load_robot, object_sdf_grid
+
+    from interprior.reference.io import open_reference
 
     out: dict[str, dict] = {}
     grids: dict = {}

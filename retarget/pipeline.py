@@ -19,14 +19,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
-from interprior.geometry import rotations as R
-from interprior.reference.schema import Sequence, SequenceMeta, human_from_poses, object_from_poses
 from interprior.retarget import kinematics as K
 from interprior.retarget import solver as SV
 from interprior.retarget import targets as TG
 from interprior.retarget.robot import RobotModel, load_grid, load_robot, object_sdf_grid, save_grid
 from interprior.retarget.scaling import ScalingConfig
+
+from interprior.geometry import rotations as R
+from interprior.reference.schema import Sequence, SequenceMeta, human_from_poses, object_from_poses
 
 RETARGET_VERSION = 1
 
@@ -264,10 +264,11 @@ def retarget_file(src: str | Path, out: str | Path, cfg: RetargetConfig | None =
     """Retarget every human sequence of reference file ``src`` into ``out`` (resumable, parallel; see
     ``interprior.jobs``).  Returns the report dict (job summary, per-sequence metrics, corpus summary) and writes
     it atomically to ``report`` (default ``<out>.retarget.json``); the resolved config is saved beside ``out``."""
+    from interprior.retarget.metrics import summarize
+
     from interprior.atomic import atomic_write_text
     from interprior.jobs import Task, parts_dir, run_job
     from interprior.reference.io import open_reference
-    from interprior.retarget.metrics import summarize
 
     cfg = cfg or RetargetConfig()
     src, out = Path(src), Path(out)

@@ -12,7 +12,6 @@ from functools import lru_cache
 
 import numpy as np
 import torch
-
 from interprior.retarget import kinematics as K
 from interprior.retarget.keypoints import KeypointMap, keypoint_map
 
@@ -138,7 +137,6 @@ def object_sdf_grid(mesh, resolution: int = 64):
         return SdfGrid(np.asarray(ex["sdf/origin"], np.float32), np.asarray(ex["sdf/spacing"], np.float32),
                        np.asarray(ex["sdf/values"], np.float16))  # fmt: skip
     import trimesh
-
     from interprior.assets_pipeline.sdf_grid import SdfConfig, build_sdf_grid
 
     tm = trimesh.Trimesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces), process=False)

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-
 from interprior.retarget import kinematics as K
 
 #: object-frame points (M,3) and their frame indices (M,) -> (signed distance (M,) m, unit outward gradient (M,3))
@@ -205,9 +204,8 @@ def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol
     rz = _dot(r, z)
     bn = _dot(b, b) ** 0.5 + 1e-30
     it = 0
-    for it in range(1, max_iter + 1):
-        if _dot(r, r) ** 0.5 <= tol * bn:
-            break
+    while it < max_iter and _dot(r, r) ** 0.5 > tol * bn:
+        it += 1
         Ap = matvec(p)
         alpha = rz / _dot(p, Ap)
         x += alpha * p
@@ -280,7 +278,7 @@ def _cast(prob: Problem, dtype: torch.dtype) -> Problem:
 
 
 def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torch.Tensor, dict]:
-    T, n, nd = prob.targets.shape[0], tree.num_vars, tree.num_dofs
+    T, n = prob.targets.shape[0], tree.num_vars
     DT = prob.targets.dtype
     lo, hi = tree.lower + cfg.limit_margin, tree.upper - cfg.limit_margin
     if prob.x0 is not None:

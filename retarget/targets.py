@@ -18,12 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-
-from interprior.geometry import rotations as R
-from interprior.reference.schema import Sequence
 from interprior.retarget import scaling as S
 from interprior.retarget.robot import RobotModel, sdf_function
 from interprior.retarget.solver import Problem
+
+from interprior.geometry import rotations as R
+from interprior.reference.schema import Sequence
 
 
 @dataclass

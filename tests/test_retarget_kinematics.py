@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from interprior.retarget import kinematics as K
 
 from interprior.geometry import rotations as R
-from interprior.retarget import kinematics as K
 
 
 @pytest.fixture(scope="module")

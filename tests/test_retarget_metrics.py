@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from interprior.retarget import metrics as M
 
 from interprior.body_models.skeleton import INTERMIMIC_BODY_NAMES as NAMES
 from interprior.reference.schema import Sequence, SequenceMeta, human_from_poses, object_from_poses
-from interprior.retarget import metrics as M
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +33,6 @@ def _robot_seq(robot, root_xy, root_z, dof=None, fps=30.0):
 def _lowest_sole_z(robot):
     """Root height offset that puts the lowest collision-surface sample exactly on z = 0 at the zero pose."""
     import torch
-
     from interprior.retarget import kinematics as K
 
     x = torch.zeros(1, robot.tree.num_vars, dtype=torch.float64)

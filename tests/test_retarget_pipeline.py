@@ -81,8 +81,9 @@ def test_ours_beats_the_gmr_baseline_on_contact_and_sliding(table):
 def test_behave_sequence_and_other_intermimic_objects():
     from interprior.datasets import behave
     from interprior.datasets.common import ConvertOptions
-    from interprior.reference.schema import Sequence
     from interprior.retarget.pipeline import RetargetConfig, retarget_sequences
+
+    from interprior.reference.schema import Sequence
 
     root = fixture_path("behave")
     o = ConvertOptions()

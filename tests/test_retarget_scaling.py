@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from interprior.retarget import scaling as S
+from interprior.retarget.keypoints import G1_KEYPOINTS, keypoint_map
 
 from interprior.body_models.skeleton import INTERMIMIC_BODY_NAMES
 from interprior.errors import InputError
 from interprior.geometry import rotations as R
-from interprior.retarget import scaling as S
-from interprior.retarget.keypoints import G1_KEYPOINTS, keypoint_map
 
 
 def test_keypoint_map_resolves_intermimic_and_smpl_names():

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from interprior.retarget import kinematics as K
 from interprior.retarget import solver as SV
 
