@@ -103,10 +103,16 @@ def test_sigkill_then_resume_continues(demo_corpus, tmp_path):
 
 
 def test_eval_expert_metrics(smoke_run, demo_corpus, tmp_path):
-    from interprior.train.evaluate import evaluate_expert
+    from typer.testing import CliRunner
+
+    from interprior.cli import app
 
     out, _, _, _ = smoke_run
-    res = evaluate_expert(out, demo_corpus, repeats=2, out=tmp_path / "eval")
+    cli = CliRunner().invoke(app, ["eval", "expert", str(out), "--corpus", str(demo_corpus), "--repeats", "2",
+                                   "--out", str(tmp_path / "eval")])
+    assert cli.exit_code == 0, cli.output
+    assert "overall" in cli.output and "E_h (m)" in cli.output
+    res = json.loads((tmp_path / "eval" / "eval.json").read_text())
     ov = res["overall"]
     assert ov["rollouts"] == 2 and 0.0 <= ov["success_rate"] <= 1.0
     assert 0.0 <= ov["E_h_m"] < 2.0 and 0.0 <= ov["E_o_m"] < 2.0
@@ -115,7 +121,6 @@ def test_eval_expert_metrics(smoke_run, demo_corpus, tmp_path):
     assert row["rollouts"] == 2 and row["tracked_frames"] >= 1
     if row["success_rate"] == 1.0:
         assert row["tracked_frames"] >= row["frames"] - 3
-    assert (tmp_path / "eval" / "eval.json").is_file()
     assert Path(res["render"]).stat().st_size > 10000 and Path(res["learning_curves"]).is_file()
 
 
