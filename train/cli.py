@@ -14,7 +14,8 @@ def register(app: typer.Typer) -> None:
     @train_app.command("expert")
     def train_expert_cmd(
         corpus: Path = typer.Option(..., "--corpus", help="Reference file (HDF5) with the training sequences."),
-        embodiment: str = typer.Option("smplx_humanoid", "--embodiment", help="smplx_humanoid | g1"),
+        embodiment: str = typer.Option(None, "--embodiment",
+                                       help="smplx_humanoid | g1 (default: smplx_humanoid, or the resumed run's)"),
         out: Path = typer.Option(..., "--out", help="Run folder (checkpoints, config, logs)."),
         envs: int = typer.Option(None, "--envs", help="Parallel environments (default: the config's, 512)."),
         resume: bool = typer.Option(False, "--resume", help="Continue from the newest checkpoint in --out."),
@@ -36,7 +37,9 @@ def register(app: typer.Typer) -> None:
                 cfg = ExpertConfig.load(saved)
             else:
                 cfg = ExpertConfig.load(config) if config is not None else ExpertConfig()
-            over = {"corpus": str(corpus), "embodiment": embodiment, "out": str(out)}
+            over = {"corpus": str(corpus), "out": str(out)}
+            if embodiment is not None:
+                over["embodiment"] = embodiment
             if envs is not None:
                 over["num_envs"] = envs
             if iterations is not None:
