@@ -18,11 +18,11 @@ from interprior.errors import FormatVersionError, InputError
 from interprior.reference import schema as S
 from interprior.reference.layout import HIDDEN_PREFIX, STATIC_FIELDS, _attr_value, _strings, read_attrs
 
-MAX_OPEN_SEQUENCES = 256
+MAX_OPEN_SEQUENCES = 2048
 """Sequences whose dataset ids a :class:`ReferenceFile` keeps open (least recently used are closed)."""
 
 
-def open_h5_checked(path: str | Path, mode: str = "r") -> h5py.File:
+def open_h5_checked(path: str | Path, mode: str = "r", **h5_kwargs) -> h5py.File:
     """Open a reference file, refusing non-reference files and newer format versions with a clear message."""
     path = Path(path)
     if not path.exists():
@@ -32,7 +32,7 @@ def open_h5_checked(path: str | Path, mode: str = "r") -> h5py.File:
     except ImportError:  # pragma: no cover - hdf5plugin is a core dependency
         pass
     try:
-        h5 = h5py.File(path, mode)
+        h5 = h5py.File(path, mode, **h5_kwargs)
     except OSError as exc:
         raise InputError(path, None, f"not a readable HDF5 file (truncated or corrupt?): {exc}") from exc
     fmt = _attr_value(h5.attrs.get("format", ""))
@@ -60,7 +60,9 @@ class ReferenceFile:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self.h5 = open_h5_checked(self.path)
+        # no chunk cache: random windows rarely revisit a chunk, and without one many sequences can stay open
+        # cheaply (HDF5 then decompresses straight into the output buffer)
+        self.h5 = open_h5_checked(self.path, rdcc_nbytes=0)
         self._seqs = self.h5["sequences"] if "sequences" in self.h5 else {}
         self._handles: OrderedDict[str, tuple] = OrderedDict()  # LRU of per-sequence dataset ids
         self._mspaces: dict[tuple, h5py.h5s.SpaceID] = {}
