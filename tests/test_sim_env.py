@@ -59,7 +59,8 @@ def test_scene_tables_and_contact_filtering(g1_scene, humanoid_scene):
     for sc, b, nu in ((g1_scene, 39, 29), (humanoid_scene, 52, 153)):
         m = sc.model
         assert sc.num_bodies == b and m.nu == nu and len(sc.contact_adr) == b
-        assert m.opt.timestep == pytest.approx(1 / 60) and sc.config.control_dt == pytest.approx(1 / 30)
+        assert sc.config.control_dt == pytest.approx(1 / 30)
+        assert m.opt.timestep == pytest.approx(1 / 60 if b == 39 else 1 / 120)
         robot = np.isin(m.geom_bodyid, sc.body_ids) & (m.geom_contype > 0)
         # robot geoms never collide with each other, but do with the object and the floor
         ct, ca = m.geom_contype[robot], m.geom_conaffinity[robot]

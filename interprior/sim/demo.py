@@ -12,7 +12,7 @@ def stage_sim_playback(ctx) -> str:
     from interprior.atomic import atomic_write_text
     from interprior.reference.io import open_reference
     from interprior.sim.playback import kinematic_playback
-    from interprior.sim.scene import BoxObject, SceneConfig, build_embodiment_scene
+    from interprior.sim.scene import BoxObject, build_embodiment_scene, default_scene_config
 
     with open_reference(ctx.artifacts["reference"]) as ref:
         sid = ref.sequence_ids[0]
@@ -21,8 +21,9 @@ def stage_sim_playback(ctx) -> str:
     # the demo object is a box: its collision stand-in is the mesh's axis-aligned bounding box (object frame)
     v = np.asarray(mesh.vertices) if mesh is not None else np.array([[-0.2] * 3, [0.2] * 3])
     box = BoxObject(tuple(float(x) for x in (v.max(0) - v.min(0)) / 2), name=seq.meta.object_id or "box")
-    cfg = SceneConfig()
-    scene = build_embodiment_scene(seq.meta.embodiment or "smplx_humanoid", box, cfg)
+    emb = seq.meta.embodiment or "smplx_humanoid"
+    cfg = default_scene_config(emb)
+    scene = build_embodiment_scene(emb, box, cfg)
     res = kinematic_playback(scene, seq, dof_format="body_quat")
     out = ctx.out / "sim_playback.json"
     summary = {"sequence": sid, **res.summary(), "scene": cfg.to_dict(), "object_half_extents": list(box.half_extents)}

@@ -221,10 +221,30 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
     )
 
 
-def build_embodiment_scene(embodiment: str, obj=None, cfg: SceneConfig = SceneConfig(), sdf: SdfGrid | None = None,
+#: Physics step per embodiment.  Isaac Gym's "dt 1/60 s, 2 substeps" (Table A; InterMimic ``SIM_TIMESTEP=1/60``,
+#: ``substeps: 2``) integrates PhysX at 1/120 s, and its PD drives are implicit.  MuJoCo's position actuators are
+#: not: at 1/60 s the SMPL-X humanoid's PD (kp up to 1000 N m/rad on armature 0.02 kg m^2 hinges) blows up
+#: (measured: 148 velocity blow-ups in 32 envs x 39 reference-tracking steps at 1/60 s, 7 at 1/120 s), so the
+#: humanoid steps at 1/120 s, 4 steps per 30 Hz control step.  The G1 (armature-derived gains) is stable at 1/60 s.
+EMBODIMENT_SCENE_DEFAULTS: dict[str, SceneConfig] = {
+    "smplx_humanoid": SceneConfig(timestep=1.0 / 120.0, substeps=4),
+    "g1": SceneConfig(),
+    "g1_39": SceneConfig(),
+}
+
+
+def default_scene_config(embodiment: str) -> SceneConfig:
+    """The :data:`EMBODIMENT_SCENE_DEFAULTS` entry (``SceneConfig()`` for other embodiments)."""
+    return EMBODIMENT_SCENE_DEFAULTS.get(embodiment, SceneConfig())
+
+
+def build_embodiment_scene(embodiment: str, obj=None, cfg: SceneConfig | None = None, sdf: SdfGrid | None = None,
                            betas=None) -> Scene:
-    """:func:`build_scene` for a registered embodiment (``interprior.embodiments.get_embodiment``)."""
+    """:func:`build_scene` for a registered embodiment (``interprior.embodiments.get_embodiment``); ``cfg`` defaults
+    to :func:`default_scene_config` (control always at 30 Hz)."""
     from interprior.embodiments import get_embodiment
+
+    cfg = cfg if cfg is not None else default_scene_config(embodiment)
 
     emb = get_embodiment(embodiment)
     spec = emb.build_spec(betas=betas) if betas is not None else emb.build_spec()
