@@ -317,12 +317,12 @@ def test_humanoid_bodies_from_model_files_equal_reordered_joints(synth_dir):
 
     bm = BodyModel.load("smplx", "female", synth_dir, num_betas=10)
     rng = np.random.default_rng(9)
-    pose, trans, betas = rng.normal(0, 0.5, (5, 55, 3)), rng.normal(size=(5, 3)), rng.normal(size=10)
+    pose, trans, betas = rng.normal(0, 1.5, (50, 55, 3)), rng.normal(size=(50, 3)), rng.normal(size=10)
     bp, bq = smpl_to_humanoid_bodies(pose, trans, betas, body_model=bm)
     j, q = bm.forward(pose, trans, betas)
     idx = sk.SMPLX_TO_INTERMIMIC
     np.testing.assert_allclose(bp, j[:, idx], atol=1e-12)
-    u_inv = np.broadcast_to(quat_conjugate(sk.UPRIGHT_QUAT_WXYZ), (5, 52, 4))
+    u_inv = np.broadcast_to(quat_conjugate(sk.UPRIGHT_QUAT_WXYZ), (50, 52, 4))  # large angles: same sign too
     np.testing.assert_allclose(bq, quat_mul(q[:, idx], u_inv), atol=1e-12)
 
 

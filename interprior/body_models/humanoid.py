@@ -30,14 +30,14 @@ from interprior.body_models import skeleton as sk
 from interprior.body_models.kinematics import forward_kinematics
 from interprior.geometry.rotations import (
     axis_angle_to_matrix,
+    axis_angle_to_quat,
     matrix_to_axis_angle,
     quat_conjugate,
     quat_mul,
+    quat_to_axis_angle,
 )
 
 _U_INV = quat_conjugate(sk.UPRIGHT_QUAT_WXYZ)
-# right-multiplication by U^-1 is linear in q: q * U^-1 == q @ _RIGHT_U_INV (one small GEMM instead of quat_mul)
-_RIGHT_U_INV = quat_mul(np.eye(4), np.broadcast_to(_U_INV, (4, 4)))
 
 
 def smpl_to_humanoid_bodies(pose, trans, betas=None, *, model_type: str = "smplx", body_model=None,
@@ -70,13 +70,24 @@ def smpl_to_humanoid_bodies(pose, trans, betas=None, *, model_type: str = "smplx
         warnings.warn(f"smpl_to_humanoid_bodies: no body model given, using the beta = 0 mean-shape {model_type} "
                       "skeleton", stacklevel=2)
         rest = sk.mean_shape_rest_joints(model_type)
-    # InterMimic order is itself a parents-first order of the same tree (jaw/eyes are leaves and drop out), so FK
-    # runs directly on the reordered inputs and needs no gather of its outputs
+    # One FK pass directly in the humanoid's terms: InterMimic order is itself a parents-first order of the same
+    # tree (jaw/eyes are leaves and drop out), local rotations conjugated by U (an axis-angle rotated by U is a
+    # component permutation: yup_to_zup), root rotation R0 U^-1, child offsets rotated by U. Then the FK's global
+    # rotations are R_j U^-1 = body_quat and its positions are unchanged, with no gather or product afterwards.
     idx = sk.TO_INTERMIMIC[model_type]
-    joints, grot = forward_kinematics(pose[:, idx], np.asarray(rest, dtype=np.float64)[idx], sk.INTERMIMIC_PARENTS,
-                                      trans, dtype=dtype)
-    body_quat = (grot.reshape(-1, 4) @ _RIGHT_U_INV.astype(grot.dtype)).reshape(grot.shape)  # one GEMM
-    return joints, body_quat
+    T = pose.shape[0]
+    J = pose.shape[1]
+    flat = (idx[:, None] * 3 + np.array([2, 0, 1])[None]).ravel()  # gather + yup_to_zup in one take
+    aa = np.take(pose.reshape(T, J * 3), flat, axis=1).reshape(T, len(idx), 3)
+    q0 = quat_mul(axis_angle_to_quat(pose[:, 0]), np.broadcast_to(_U_INV, (T, 4)))
+    aa[:, 0] = quat_to_axis_angle(q0)
+    rest = np.asarray(rest, dtype=np.float64)[idx]
+    rest_h = rest[0] + sk.yup_to_zup(rest - rest[0])
+    body_pos, body_quat = forward_kinematics(aa, rest_h, sk.INTERMIMIC_PARENTS, trans, dtype=dtype)
+    flip = q0[:, 0] < 0  # the log map picked -q0: keep the sign of exp(aa_root) U^-1, i.e. of BodyModel.forward
+    if flip.any():
+        body_quat[flip] *= -1
+    return body_pos, body_quat
 
 
 def humanoid_rest_offsets(rest_joints, model_type: str = "smplx") -> np.ndarray:
