@@ -84,7 +84,7 @@ def query_throughput(mesh, grid, watertight, use_compile=False, n=212_992, seed=
     return out
 
 
-def bench_one(name, path, vhacd=True, use_compile=False):
+def bench_one(name, path, vhacd=True, use_compile=False, coacd=True):
     r = {"object": name}
     t = time.perf_counter()
     raw = load_mesh(path)
@@ -94,9 +94,10 @@ def bench_one(name, path, vhacd=True, use_compile=False):
     t = time.perf_counter()
     col = collision_mesh(mesh, 5000)
     r["simplify_s"] = time.perf_counter() - t
-    _, q = decompose(col, DecomposeConfig(), watertight=rep.watertight)
-    r["coacd"] = {k: q.to_dict()[k] for k in ("hull_count", "hausdorff_m", "uncovered_m", "excess_m", "volume_ratio",
-                                               "seconds", "threshold", "attempts")}
+    if coacd:
+        _, q = decompose(col, DecomposeConfig(), watertight=rep.watertight)
+        r["coacd"] = {k: q.to_dict()[k] for k in ("hull_count", "hausdorff_m", "uncovered_m", "excess_m",
+                                                   "volume_ratio", "seconds", "threshold", "attempts")}
     if vhacd:
         _, qv = decompose(col, DecomposeConfig(method="vhacd", vhacd_resolution=400_000, vhacd_depth=10),
                           watertight=rep.watertight)
@@ -118,7 +119,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--objects", default=",".join(MESHES))
     ap.add_argument("--no-vhacd", action="store_true")
+    ap.add_argument("--no-coacd", action="store_true")
     ap.add_argument("--compile", action="store_true", help="also time torch.compile'd query_sdf")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "assets.json"))
     args = ap.parse_args()
     from rich.console import Console
     from rich.table import Table
@@ -129,17 +132,18 @@ def main() -> None:
         if not MESHES[name].is_file():
             print(f"skip {name}: {MESHES[name]} missing")
             continue
-        rows.append(bench_one(name, MESHES[name], not args.no_vhacd, args.compile))
+        rows.append(bench_one(name, MESHES[name], not args.no_vhacd, args.compile, not args.no_coacd))
         print(json.dumps(rows[-1], default=str), flush=True)
-        _write(rows)  # after every object: a long run interrupted still leaves its figures
+        _write(rows, args.out)  # after every object: a long run interrupted still leaves its figures
     t = Table(title="object assets (2-core CPU; times in s, distances in mm)")
     for c in ("object", "faces", "CoACD hulls / Hd / vol / s", "V-HACD hulls / Hd / vol / s", "SDF128 s / max err vox",
               "thin-rule dims / s / max err vox", "query M pts/s (dist, +vec) / direct / x"):
         t.add_column(c)
     for r in rows:
-        c, v, s, a, q = r["coacd"], r.get("vhacd"), r["sdf128"], r["sdf_thin"], r["query"]
+        c, v, s, a, q = r.get("coacd"), r.get("vhacd"), r["sdf128"], r["sdf_thin"], r["query"]
         t.add_row(r["object"], f"{r['faces']:,}",
-                  f"{c['hull_count']} / {c['hausdorff_m'] * 1e3:.1f} / {c['volume_ratio']:.2f} / {c['seconds']:.1f}",
+                  f"{c['hull_count']} / {c['hausdorff_m'] * 1e3:.1f} / {c['volume_ratio']:.2f} / {c['seconds']:.1f}"
+                  if c else "-",
                   f"{v['hull_count']} / {v['hausdorff_m'] * 1e3:.1f} / {v['volume_ratio']:.2f} / {v['seconds']:.1f}"
                   if v else "-",
                   f"{s['seconds']:.2f} / {s['max_err_voxel']:.2f}",
@@ -147,11 +151,11 @@ def main() -> None:
                   f"{q['grid_dist_Mpts_s']:.1f}, {q['grid_dist_vec_Mpts_s']:.1f} / {q['direct_libigl_Mpts_s']:.2f} / "
                   f"{q['speedup']:.0f}")
     Console().print(t)
-    print(f"wrote {_write(rows)}")
+    print(f"wrote {_write(rows, args.out)}")
 
 
-def _write(rows) -> Path:
-    out = ROOT / "benchmarks" / "results" / "assets.json"
+def _write(rows, out) -> Path:
+    out = Path(out)
     atomic_write_text(out, json.dumps({"machine": platform.processor() or platform.machine(),
                                        "torch_threads": torch.get_num_threads(), "rows": rows}, indent=1, default=str))
     return out
