@@ -27,7 +27,7 @@ from interprior.errors import InputError
 from interprior.geometry import rotations as R
 from interprior.reference.schema import ContactTrack, SequenceMeta
 
-from .assemble import heading_transform, local_quats, make_sequence, rigid_transform
+from .assemble import euler_xyz, heading_transform, local_quats, make_sequence, rigid_transform
 from .common import (
     Converted,
     Converter,
@@ -297,7 +297,8 @@ def convert_tensor(
         split="test" if subject in OMOMO_TEST_SUBJECTS else "train", extra=extra,
     )  # fmt: skip
     contact = ContactTrack(body=contact_h, object=t.contact_obj, attrs={"source": "intermimic .pt labels"})
-    seq = make_sequence(sequence_id, meta, body_pos, body_quat, obj_pos, obj_quat, contact=contact)
+    dof = euler_xyz(R.axis_angle_to_quat(t.dof_exp)).reshape(len(t.dof_exp), -1)  # the file's exp-maps -> hinges
+    seq = make_sequence(sequence_id, meta, body_pos, body_quat, obj_pos, obj_quat, contact=contact, dof_pos=dof)
     return Converted(sequences=[seq], objects=objects, notes=notes)
 
 
