@@ -97,10 +97,15 @@ class Problem:
     info: dict = field(default_factory=dict)
 
 
-def _run_ids(mask: torch.Tensor) -> torch.Tensor:
-    """Contiguous True runs of ``mask (T,)`` numbered 0,1,...; -1 where False."""
+def _run_ids(mask: torch.Tensor, seq_starts: np.ndarray | None = None) -> torch.Tensor:
+    """Contiguous True runs of ``mask (T,)`` numbered 0,1,...; -1 where False.  A run never continues across a
+    sequence start in ``seq_starts`` (frame indices), so batched sequences never share a stance anchor."""
     m = mask.to(torch.int64)
     starts = torch.cat([m[:1], (m[1:] - m[:-1]).clamp(min=0)])
+    if seq_starts is not None and len(seq_starts):
+        idx = torch.as_tensor(np.asarray(seq_starts, dtype=np.int64))
+        idx = idx[(idx > 0) & (idx < len(m))]
+        starts[idx] = m[idx]
     ids = torch.cumsum(starts, 0) - 1
     return torch.where(mask, ids, torch.full_like(ids, -1))
 
@@ -290,7 +295,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
     nf, ns = prob.sole_local.shape[:2]
     sole_body = prob.sole_body.repeat_interleave(ns)
     sole_local = prob.sole_local.reshape(-1, 3)
-    run = [_run_ids(prob.stance[:, f]) for f in range(nf)]
+    run = [_run_ids(prob.stance[:, f], prob.starts) for f in range(nf)]
     log: list[float] = []
     anchors = None
     mv, ma = smoothness_weights(T, cfg.w_vel, cfg.w_acc, prob.starts)

@@ -121,3 +121,10 @@ def test_stance_feet_stay_planted_while_the_target_foot_slides(robot):
     drift = (soles[-1, :, :2] - soles[0, :, :2]).norm(dim=-1).max()
     assert drift < 0.02, drift  # the 15 cm of target motion is refused
     assert soles[..., 2].abs().max() < 0.01  # flat on the floor
+
+
+def test_stance_runs_break_at_sequence_starts():
+    mask = torch.tensor([0, 1, 1, 1, 1, 0, 1, 1], dtype=torch.bool)
+    assert SV._run_ids(mask).tolist() == [-1, 0, 0, 0, 0, -1, 1, 1]
+    # a batch of two sequences, the second starting at frame 3 while both feet are planted
+    assert SV._run_ids(mask, np.array([0, 3])).tolist() == [-1, 0, 0, 1, 1, -1, 2, 2]
