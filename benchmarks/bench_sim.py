@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -28,6 +29,7 @@ from interprior.procedural import walk_and_lift
 from interprior.sim.backend import MujocoCBackend
 from interprior.sim.control import action_map_for
 from interprior.sim.env import EnvConfig, HoiVecEnv
+from interprior.sim.observations import compute_observation, flatten_observation
 from interprior.sim.playback import record_rollout
 from interprior.sim.reset import MotionLibrary
 from interprior.sim.scene import BoxObject, build_embodiment_scene
@@ -54,11 +56,21 @@ def g1_case():
     return scene, MotionLibrary.from_sequences([seq], scene, "hinge")
 
 
+REPEATS = 3
+
+
 def timed(fn, steps: int) -> tuple[float, float]:
-    w0, c0 = time.perf_counter(), time.process_time()
-    for _ in range(steps):
-        fn()
-    return time.perf_counter() - w0, time.process_time() - c0
+    """Best of REPEATS blocks of ``steps`` calls: (wall s, CPU s) of the block with the least CPU time (the machine
+    this runs on is shared; the best block is the least disturbed one)."""
+    best = (float("inf"), float("inf"))
+    for _ in range(REPEATS):
+        w0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            fn()
+        w, c = time.perf_counter() - w0, time.process_time() - c0
+        if c < best[1]:
+            best = (w, c)
+    return best
 
 
 def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict:
@@ -84,7 +96,12 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         env._rewards(s, tq, qv)
 
     kern_wall, kern_cpu = timed(kernels, steps)
-    del state
+    # the parts: state read (+ SDF), x_t, goals (reference gather + residual + tokens), reward + terminations
+    _, read_cpu = timed(env.read_state, steps)
+    _, obs_cpu = timed(lambda: flatten_observation(compute_observation(state)), steps)
+    _, goal_cpu = timed(lambda: env._observe(state), steps)
+    _, rew_cpu = timed(lambda: env._rewards(state, tq, qv), steps)
+    goal_cpu -= obs_cpu
     # raw physics: the same model, states and targets
     raw = MujocoCBackend(scene, n, nthread=1)
     starts = lib.global_index(*lib.sample_starts(n, torch.Generator().manual_seed(0))).numpy()
@@ -106,7 +123,9 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         "raw_env_steps_per_s_per_core": es / raw_cpu, "env_env_steps_per_s_per_core": es / env_cpu,
         "env_fraction_of_raw": raw_cpu / env_cpu,
         "raw_us_per_env_step": 1e6 * raw_cpu / es, "env_us_per_env_step": 1e6 * env_cpu / es,
-        "obs_reward_us_per_env_step": 1e6 * kern_cpu / es, "env_wall_s": env_wall, "raw_wall_s": raw_wall,
+        "obs_reward_us_per_env_step": 1e6 * kern_cpu / es,
+        "read_state_us": 1e6 * read_cpu / es, "obs_xt_us": 1e6 * obs_cpu / es, "goals_us": 1e6 * goal_cpu / es,
+        "reward_us": 1e6 * rew_cpu / es, "env_wall_s": env_wall, "raw_wall_s": raw_wall,
         "obs_dim": int(env.get_observations()["obs"].shape[-1]),
         "goal_shape": list(env.get_observations()["goal"].shape[1:]),
     }
@@ -121,7 +140,7 @@ def main() -> None:
     from rich.progress import track
     from rich.table import Table
 
-    plan = {1: 300, 64: 20, 1024: 4} if not args.quick else {1: 30, 64: 3, 1024: 1}
+    plan = {1: 100, 64: 10, 1024: 2} if not args.quick else {1: 10, 64: 2, 1024: 1}
     rows = []
     cases = [("humanoid+box", humanoid_case), ("g1_39+box", g1_case)]
     jobs = [(c, n) for c in cases for n in plan]
@@ -130,18 +149,20 @@ def main() -> None:
         if name not in built:
             built[name] = make()
         rows.append(bench_case(name, *built[name], n, plan[n]))
-    table = Table(title="interprior sim: env-steps/s per core (1 sim thread, torch 1 thread)")
-    for col in ("case", "N", "raw mj_step", "env (phys+obs+rew)", "env/raw", "obs+goal+rew µs/env-step",
-                "raw µs/env-step"):
+    table = Table(title="interprior sim: env-steps/s per core and µs per env-step (1 sim thread, torch 1 thread)")
+    for col in ("case", "N", "raw mj_step /s", "env /s", "env/raw", "raw µs", "read µs", "x_t µs", "goals µs",
+                "reward µs", "all kernels µs"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["case"], str(r["num_envs"]), f"{r['raw_env_steps_per_s_per_core']:,.0f}",
                       f"{r['env_env_steps_per_s_per_core']:,.0f}", f"{100 * r['env_fraction_of_raw']:.0f} %",
-                      f"{r['obs_reward_us_per_env_step']:.1f}", f"{r['raw_us_per_env_step']:.1f}")
-    Console().print(table)
+                      f"{r['raw_us_per_env_step']:.0f}", f"{r['read_state_us']:.1f}", f"{r['obs_xt_us']:.1f}",
+                      f"{r['goals_us']:.1f}", f"{r['reward_us']:.1f}", f"{r['obs_reward_us_per_env_step']:.1f}")
+    Console(width=170).print(table)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     out = {"benchmark": "sim", "machine": platform.processor() or platform.machine(), "python": platform.python_version(),
-           "torch": torch.__version__, "quick": args.quick, "rows": rows, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+           "torch": torch.__version__, "quick": args.quick, "repeats": REPEATS,
+           "load_average_1min": os.getloadavg()[0], "rows": rows, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     from interprior.atomic import atomic_write_text
 
     atomic_write_text(RESULTS, json.dumps(out, indent=1))

@@ -12,7 +12,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_real_asset_scene_drop_rests_and_sdf(tmp_path):
-    from interprior.assets_pipeline import AssetConfig, build_object_asset
+    from interprior.assets_pipeline import AssetConfig, DecomposeConfig, SdfConfig, build_object_asset
 
     from interprior.sim.backend import MujocoCBackend
     from interprior.sim.reset import interaction_from_sdf
@@ -20,7 +20,11 @@ def test_real_asset_scene_drop_rests_and_sdf(tmp_path):
     from interprior.sim.state import HoiState
 
     mesh = fixture_path("behave", "objects", "backpack", "backpack_f1000.ply")
-    asset = build_object_asset(mesh, tmp_path, AssetConfig())
+    # a quick build (V-HACD, 16 hulls, coarse SDF, MJCF only): this test is about the scene, not asset quality
+    cfg = AssetConfig(decompose=DecomposeConfig(method="vhacd", max_hulls=16, vhacd_resolution=100_000,
+                                                retry_thresholds=()),
+                      sdf=SdfConfig(resolution=48, thin_fraction=0.0), exports=("mjcf",))
+    asset = build_object_asset(mesh, tmp_path, cfg)
     sc = build_embodiment_scene("g1_39", asset)
     m = sc.model
     assert sc.sdf is not None and m.body_mass[sc.object_body_id] == pytest.approx(asset.mass.at_density(200.0)[0])

@@ -162,8 +162,8 @@ def goal_residual(goal: HoiState, current: HoiState) -> dict[str, torch.Tensor]:
     """
     c, s = heading_cos_sin(current.body_quat[:, 0])
     cb = lambda x: x[:, None]  # noqa: E731  current broadcast over goals
-    drot_b = R.quat_to_axis_angle(R.quat_standardize(R.quat_mul(goal.body_quat, R.quat_conjugate(cb(current.body_quat)))))
-    drot_o = R.quat_to_axis_angle(R.quat_standardize(R.quat_mul(goal.obj_quat, R.quat_conjugate(cb(current.obj_quat)))))
+    drot_b = R.quat_to_axis_angle(R.quat_mul(goal.body_quat, R.quat_conjugate(cb(current.body_quat))))
+    drot_o = R.quat_to_axis_angle(R.quat_mul(goal.obj_quat, R.quat_conjugate(cb(current.obj_quat))))
     vb = torch.stack([goal.body_pos - cb(current.body_pos), drot_b, goal.body_lin_vel - cb(current.body_lin_vel),
                       goal.body_ang_vel - cb(current.body_ang_vel), goal.body_obj_vec - cb(current.body_obj_vec)], -2)
     vb = heading_rotate(vb, c[:, None, None, None], s[:, None, None, None])  # (N, G, B, 5, 3)
