@@ -189,6 +189,9 @@ def test_env_g1_reset_step_and_shapes(g1_scene, task):
     env = HoiVecEnv(g1_scene, lib, cfg, amap)
     obs, _ = env.reset(seed=3)
     assert obs["obs"].shape == (4, 39 * 20 + 15) and obs["goal"].shape == (4, 5, 19 * 39 + 14)
+    space = env.single_observation_space
+    assert all(space[k].shape == tuple(v.shape[1:]) for k, v in obs.items())
+    assert env.single_action_space.shape == (29,)
     total = torch.zeros(4)
     for _ in range(40):
         obs, rew, term, trunc, info = env.step(torch.zeros(4, 29))

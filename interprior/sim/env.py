@@ -141,6 +141,26 @@ class HoiVecEnv:
         self._sdf = scene.sdf.to("cpu") if scene.sdf is not None else None
         self._kernel = _maybe_compile(observation_and_goals, cfg.compile)
 
+    # ------------------------------------------------------------------------------------------- spaces
+    @property
+    def single_observation_space(self):
+        """gymnasium ``Dict`` space of one env's observation (obs (Dx,), goal / goal_full (G, F))."""
+        from gymnasium import spaces
+
+        b, g = self.scene.num_bodies, len(self.cfg.short_offsets) + 1
+        from interprior.sim.observations import observation_size
+
+        box = lambda *shape: spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)  # noqa: E731
+        f = 19 * b + 14
+        return spaces.Dict({"obs": box(observation_size(b)), "goal": box(g, f), "goal_full": box(g, f)})
+
+    @property
+    def single_action_space(self):
+        """gymnasium ``Box`` of one env's action (unbounded; the PD targets are clipped to the joint ranges)."""
+        from gymnasium import spaces
+
+        return spaces.Box(-np.inf, np.inf, shape=(self.num_actions,), dtype=np.float32)
+
     # ------------------------------------------------------------------------------------------- state
     def read_state(self) -> HoiState:
         """The simulated world-frame state of every env as a float32 :class:`HoiState` (N,)."""
