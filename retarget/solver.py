@@ -150,31 +150,32 @@ def _smooth_grad(x, mv, ma):
 
 
 class _Normal:
-    """Accumulates per-frame Gauss-Newton blocks ``H_t = sum J'J`` (T,n,n) and ``g_t = sum J'r`` (T,n)."""
+    """Accumulates per-frame Gauss-Newton blocks ``H_t = sum J'J`` (T,n,n) and ``g_t = sum J'r`` (T,n) in the
+    residuals' dtype (float32 by default: converting every block to float64 measured as the largest copy cost)."""
 
-    def __init__(self, T: int, n: int) -> None:
-        self.H = torch.zeros(T, n, n, dtype=torch.float64)
-        self.g = torch.zeros(T, n, dtype=torch.float64)
+    def __init__(self, T: int, n: int, dtype: torch.dtype = torch.float64) -> None:
+        self.H = torch.zeros(T, n, n, dtype=dtype)
+        self.g = torch.zeros(T, n, dtype=dtype)
         self.cost = 0.0
 
     def add(self, r: torch.Tensor, J: torch.Tensor) -> None:
-        """``r (T, M)``, ``J (T, M, n)``; rows already weighted (zero rows are inactive).  Sums accumulate in
-        float64 whatever the residual dtype."""
-        self.H += (J.transpose(1, 2) @ J).to(torch.float64)
-        self.g += (J.transpose(1, 2) @ r[..., None])[..., 0].to(torch.float64)
+        """``r (T, M)``, ``J (T, M, n)``; rows already weighted (zero rows are inactive)."""
+        Jt = J.transpose(1, 2)
+        self.H.baddbmm_(Jt, J)
+        self.g += (Jt @ r[..., None])[..., 0]
         self.cost += float((r * r).sum())
 
     def add_diag(self, cols: slice, r: torch.Tensor, w: torch.Tensor) -> None:
         """Residuals ``r (T, m)`` = ``w * x[:, cols]`` + const with diagonal Jacobian ``w (T, m)``."""
         idx = torch.arange(cols.start, cols.stop)
-        self.H[:, idx, idx] += (w * w).to(torch.float64)
-        self.g[:, cols] += (w * r).to(torch.float64)
+        self.H[:, idx, idx] += w * w
+        self.g[:, cols] += w * r
         self.cost += float((r * r).sum())
 
     def add_rows(self, t: torch.Tensor, r: torch.Tensor, J: torch.Tensor) -> None:
         """Sparse rows: frame ``t (M,)``, residual ``r (M,)``, Jacobian ``J (M, n)``."""
-        self.H.index_add_(0, t, (J[:, :, None] * J[:, None, :]).to(torch.float64))
-        self.g.index_add_(0, t, (J * r[:, None]).to(torch.float64))
+        self.H.index_add_(0, t, J[:, :, None] * J[:, None, :])
+        self.g.index_add_(0, t, J * r[:, None])
         self.cost += float((r * r).sum())
 
 
@@ -303,7 +304,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
     cg: list[int] = []
     for _it in range(cfg.iterations):
         fk = K.forward(tree, x, prob.root_ref)
-        ne = _Normal(T, n)
+        ne = _Normal(T, n, DT)
         # keypoints
         pk = K.points_world(fk, prob.kp_body, prob.kp_local)
         Jk = K.point_jacobian(tree, fk, prob.kp_body, pk)
@@ -373,8 +374,8 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         xd = x.to(torch.float64)
         sg = _smooth_grad(xd, mv_t, ma_t)
         log.append(ne.cost + float((xd * sg).sum()))
-        H = ne.H + cfg.damping * torch.eye(n, dtype=torch.float64)
-        d, cg_it = _solve_pcg(H.numpy(), (ne.g + sg).numpy(), mv, ma, max_iter=cfg.cg_iterations if full else 8)
+        H = ne.H.to(torch.float64) + cfg.damping * torch.eye(n, dtype=torch.float64)
+        d, cg_it = _solve_pcg(H.numpy(), (ne.g.to(torch.float64) + sg).numpy(), mv, ma, max_iter=cfg.cg_iterations if full else 8)
         d = torch.from_numpy(d).to(DT)
         cg.append(cg_it)
         norm = (d * d).sum(-1, keepdim=True).sqrt()
