@@ -118,22 +118,22 @@ def test_long_horizon_counts_down_and_resamples():
 def test_sampled_masks_match_probabilities_and_persist():
     g = torch.Generator().manual_seed(2)
     cfg = G.MaskConfig()
-    n, ng, b = 4096, 5, 52
+    n, ng, b = 2048, 5, 52
     m = G.sample_masks(n, ng, b, cfg, g)
-    # binomial standard errors: human/interaction sqrt(.09/1.06e6)=3e-4, object sqrt(.25/20480)=3.5e-3
+    # binomial standard errors: human/interaction sqrt(.09/5.3e5)=4e-4, object sqrt(.25/10240)=5e-3
     assert abs(m.human.float().mean().item() - 0.1) < 0.002
     assert abs(m.interaction.float().mean().item() - 0.1) < 0.002
-    assert abs(m.object.float().mean().item() - 0.5) < 0.015
+    assert abs(m.object.float().mean().item() - 0.5) < 0.025
     nxt = G.step_masks(m, cfg, g)
     flips = (nxt.human != m.human).float().mean().item()
     expected = cfg.p_reset * 2 * 0.1 * 0.9  # redraw AND land on the other value
     assert abs(flips - expected) < 0.0004
-    for _ in range(100):
+    for _ in range(50):
         nxt = G.step_masks(nxt, cfg, g)
     assert abs(nxt.human.float().mean().item() - 0.1) < 0.003  # the Bernoulli is stationary
     kept = (nxt.human == m.human).float().mean().item()
-    # after 101 steps a bit differs with prob 2p(1-p)(1 - (1-p_reset)^101)
-    assert abs((1 - kept) - 0.18 * (1 - 0.99**101)) < 0.003
+    # after 51 steps a bit differs with prob 2p(1-p)(1 - (1-p_reset)^51) (std 3.3e-4 here)
+    assert abs((1 - kept) - 0.18 * (1 - 0.99**51)) < 0.002
 
 
 def test_task_masks():

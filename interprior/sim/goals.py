@@ -98,16 +98,18 @@ def sample_masks(n: int, num_goals: int, num_bodies: int, cfg: MaskConfig = Mask
 
 
 def step_masks(masks: GoalMasks, cfg: MaskConfig = MaskConfig(), generator=None) -> GoalMasks:
-    """Temporal persistence: every bit is redrawn from its Bernoulli with probability ``p_reset``, else kept."""
-    n, g, b = masks.human.shape
-    fresh = sample_masks(n, g, b, cfg, generator, masks.human.device)
+    """Temporal persistence: every bit is redrawn from its Bernoulli with probability ``p_reset``, else kept.
 
-    def mix(old, new):
-        redraw = torch.rand(old.shape, generator=generator, device=old.device) < cfg.p_reset
-        return torch.where(redraw, new, old)
+    One uniform ``u`` per bit serves both draws: redraw iff ``u < p_reset``, and then ``u / p_reset`` is again
+    uniform on [0, 1), so the new value is ``u / p_reset < p`` (half the random numbers of two draws).
+    """
 
-    return GoalMasks(mix(masks.human, fresh.human), mix(masks.interaction, fresh.interaction),
-                     mix(masks.object, fresh.object))
+    def mix(old, p):
+        u = torch.rand(old.shape, generator=generator, device=old.device)
+        return torch.where(u < cfg.p_reset, u < cfg.p_reset * p, old)
+
+    return GoalMasks(mix(masks.human, cfg.p_human), mix(masks.interaction, cfg.p_interaction),
+                     mix(masks.object, cfg.p_object))
 
 
 def reset_masks(masks: GoalMasks, env_ids: torch.Tensor, cfg: MaskConfig = MaskConfig(), generator=None) -> GoalMasks:
