@@ -166,15 +166,17 @@ def goal_residual(goal: HoiState, current: HoiState) -> dict[str, torch.Tensor]:
     cb = lambda x: x[:, None]  # noqa: E731  current broadcast over goals
     drot_b = R.quat_to_axis_angle(R.quat_mul(goal.body_quat, R.quat_conjugate(cb(current.body_quat))))
     drot_o = R.quat_to_axis_angle(R.quat_mul(goal.obj_quat, R.quat_conjugate(cb(current.obj_quat))))
-    vb = torch.stack([goal.body_pos - cb(current.body_pos), drot_b, goal.body_lin_vel - cb(current.body_lin_vel),
-                      goal.body_ang_vel - cb(current.body_ang_vel), goal.body_obj_vec - cb(current.body_obj_vec)], -2)
-    vb = heading_rotate(vb, c[:, None, None, None], s[:, None, None, None])  # (N, G, B, 5, 3)
+    cb4, sb4 = c[:, None, None, None], s[:, None, None, None]
+    vb = heading_rotate(torch.stack([goal.body_pos - cb(current.body_pos), drot_b,
+                                     goal.body_lin_vel - cb(current.body_lin_vel),
+                                     goal.body_ang_vel - cb(current.body_ang_vel)], -2), cb4, sb4)  # (N, G, B, 4, 3)
     vo = torch.stack([goal.obj_pos - cb(current.obj_pos), drot_o, goal.obj_lin_vel - cb(current.obj_lin_vel),
                       goal.obj_ang_vel - cb(current.obj_ang_vel)], -2)
     vo = heading_rotate(vo, c[:, None, None], s[:, None, None])  # (N, G, 4, 3)
-    inter = torch.cat([vb[..., 4, :], (goal.body_obj_dist - cb(current.body_obj_dist)).unsqueeze(-1),
+    dvec = heading_rotate(goal.body_obj_vec - cb(current.body_obj_vec), c[:, None, None], s[:, None, None])
+    inter = torch.cat([dvec, (goal.body_obj_dist - cb(current.body_obj_dist)).unsqueeze(-1),
                        (goal.contact - cb(current.contact)).unsqueeze(-1)], dim=-1)
-    return {"human": vb[..., :4, :].flatten(-2), "object": vo.flatten(-2), "interaction": inter}
+    return {"human": vb.flatten(-2), "object": vo.flatten(-2), "interaction": inter}
 
 
 def encode_residual(d: dict[str, torch.Tensor], masks: GoalMasks, offsets: torch.Tensor) -> dict[str, torch.Tensor]:
