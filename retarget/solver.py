@@ -37,8 +37,8 @@ SdfFn = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]
 
 @dataclass
 class SolverConfig:
-    iterations: int = 10
-    warmup_iterations: int = 3  # keypoints only, before the stance anchors are frozen
+    iterations: int = 8
+    warmup_iterations: int = 2  # keypoints only, before the stance anchors are frozen
     w_keypoint: float = 1.0
     w_stance: float = 25.0
     w_floor: float = 20.0
@@ -56,7 +56,7 @@ class SolverConfig:
     limit_margin: float = 1e-4  # rad inside the joint range
     w_limit: float = 3.0
     limit_band: float = 0.02  # rad
-    cg_iterations: int = 20  # PCG iterations per Gauss-Newton step (8 during the warm-up)
+    cg_iterations: int = 15  # PCG iterations per Gauss-Newton step (8 during the warm-up)
     float32: bool = True  # kinematics and Jacobians in float32 (normal equations accumulate in float64)
 
 
