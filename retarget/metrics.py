@@ -212,3 +212,23 @@ def quality_issues(metrics: dict, limits: dict | None = None) -> list[tuple[str,
             level = "error" if k == "limit_violation_frac" else "warning"
             out.append((level, k, f"{k} = {v:.4g} exceeds {lim:g}"))
     return out
+
+
+def add_to_validation(report, path) -> int:
+    """Append retargeting-quality issues (check ``"retarget"``) of every robot sequence of ``path`` to a
+    ``interprior.reference.validate.ValidationReport`` and the metrics to each sequence's ``stats``; returns the
+    number of robot sequences checked.  Meant for the ``interprior validate`` command (the reference layer itself
+    does not import the retargeter)."""
+    per = file_metrics(path)
+    by_id = {s.sequence_id: s for s in report.sequences}
+    for sid, m in per.items():
+        rep = by_id.get(sid)
+        if rep is None:
+            continue
+        rep.stats.update({f"retarget_{k}": float(v) for k, v in m.items() if isinstance(v, (int, float))})
+        issues = quality_issues(m)
+        for level, k, msg in issues:
+            rep.add(level, "retarget", k, msg)
+        if not issues:
+            rep.passed("retarget")
+    return len(per)

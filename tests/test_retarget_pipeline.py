@@ -105,10 +105,12 @@ def test_behave_sequence_and_other_intermimic_objects():
 
 
 def test_cli_retarget_is_resumable_and_writes_the_report(tmp_path):
+    from interprior.retarget.metrics import add_to_validation
     from typer.testing import CliRunner
 
     from interprior.cli import app
     from interprior.reference.io import open_reference
+    from interprior.reference.validate import validate_file
 
     src = fixture_path("intermimic", "OMOMO_new", "sub2_woodchair_010.pt")
     objs = fixture_path("intermimic", "assets", "objects")
@@ -128,6 +130,10 @@ def test_cli_retarget_is_resumable_and_writes_the_report(tmp_path):
         assert seq.meta.embodiment == "g1" and seq.human.dof_pos.shape[1] == 29
         assert seq.contact is not None
     assert (tmp_path / "g.h5.config.json").is_file()
+    val = validate_file(tmp_path / "g.h5")
+    assert val.ok, [i.message for _, i in val.errors][:3]
+    assert add_to_validation(val, tmp_path / "g.h5") == 1
+    assert "retarget" in val.sequences[0].checks and "retarget_contact_error_m" in val.sequences[0].stats
     r = run.invoke(app, args)  # resumable: the finished batch is skipped
     assert r.exit_code == 0, r.output
     assert json.loads(rep.read_text())["job"]["counts"]["skipped"] == 1
