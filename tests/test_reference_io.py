@@ -238,8 +238,9 @@ print(x.shape)
 
 def test_plain_h5py_reads_uncompressed_files_and_needs_hdf5plugin_for_blosc(tmp_path: Path):
     c = demo_corpus(1)
-    plain = io.write_corpus(tmp_path / "plain.h5", c, compression="none")
-    blosc = io.write_corpus(tmp_path / "blosc.h5", c)
+    plain = io.write_corpus(tmp_path / "plain.h5", c)  # the default: no filter
+    assert io.DEFAULT_COMPRESSION == "none"
+    blosc = io.write_corpus(tmp_path / "blosc.h5", c, compression="blosc-lz4")
     ok = subprocess.run([sys.executable, "-c", _PLAIN_H5PY, str(plain)], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
     assert "(32, 52, 3)" in ok.stdout

@@ -8,8 +8,9 @@ One file holds a corpus::
     /sequences/<id>/        attrs dataset, source_file, ..., num_frames, fps; human/*, object/*, [contact/*]
 
 Every per-frame dataset is chunked along time (``CHUNK_FRAMES`` frames per chunk) so a window ``[t, t+H)`` reads
-only the chunks it touches.  Compression is Blosc-LZ4 + byte shuffle through ``hdf5plugin`` by default (chosen by
-``benchmarks/bench_reference.py``; ``compression="none"`` writes files any HDF5 reader opens without plugins).
+only the chunks it touches.  Chunks are uncompressed by default (chosen by ``benchmarks/bench_reference.py``:
+fastest, and any HDF5 reader opens the files without plugins); ``compression="blosc-lz4"`` (hdf5plugin) trades
+speed for size.
 Writes are atomic: a :class:`ReferenceWriter` writes a temporary sibling and renames it on success.
 """
 

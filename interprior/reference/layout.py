@@ -18,7 +18,10 @@ CHUNK_FRAMES = 64
 """Frames per HDF5 chunk of every per-frame dataset (a 32-frame window touches at most 2 chunks)."""
 
 COMPRESSIONS = ("blosc-lz4", "none", "gzip", "lzf")
-DEFAULT_COMPRESSION = "blosc-lz4"
+DEFAULT_COMPRESSION = "none"
+"""Chosen by ``benchmarks/bench_reference.py`` (docs/format.md, "Storage"): uncompressed chunks were the fastest
+on every target (write, load, windows) and need no HDF5 plugin; lossless compression of float32 motion gains
+only 1.1-1.26x on real data.  ``"blosc-lz4"`` (hdf5plugin) is the option for archives."""
 HIDDEN_PREFIX = "__"
 """Names starting with this are internal (in-progress in-place updates); readers and the validator skip them."""
 
