@@ -105,3 +105,14 @@ def test_gpu_matches_cpu():
     dg, vg = query_sdf(g.to("cuda"), p.cuda())
     assert dg.device.type == "cuda"
     assert torch.allclose(dg.cpu(), d, atol=1e-5) and torch.allclose(vg.cpu(), v, atol=1e-4)
+
+
+@pytest.mark.slow
+def test_compiled_query_matches_eager():
+    from interprior.geometry.sdf import compiled_query_sdf
+
+    g = _grid(sphere()).to("cpu")
+    p = torch.rand(4096, 3) * 0.9 - 0.45
+    d, v = query_sdf(g, p)
+    dc, vc = compiled_query_sdf()(g, p)
+    assert torch.allclose(d, dc, atol=1e-5) and torch.allclose(v, vc, atol=1e-4)
