@@ -73,6 +73,7 @@ def query_throughput(mesh, grid, watertight, use_compile=False, n=212_992, seed=
     fn = query_sdf
     out = {}
     if use_compile:
+        torch._dynamo.reset()  # one grid shape per object: avoid the recompile limit
         fn = torch.compile(query_sdf, dynamic=False)
         fn(g, p)
     out["grid_dist_Mpts_s"] = n / _median_time(lambda: fn(g, p, return_vector=False)) / 1e6
