@@ -56,6 +56,7 @@ class SolverConfig:
     limit_margin: float = 1e-4  # rad inside the joint range
     w_limit: float = 3.0
     limit_band: float = 0.02  # rad
+    floor_projection: bool = True  # final hard floor: lift frames whose lowest collision sample is below z = 0
     cg_iterations: int = 15  # PCG iterations per Gauss-Newton step (8 during the warm-up)
     float32: bool = True  # kinematics and Jacobians in float32 (normal equations accumulate in float64)
 
@@ -382,4 +383,46 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         d = d * torch.clamp(cfg.max_step / norm.clamp(min=1e-12), max=1.0)
         x = x + d
         x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
-    return x, {"cost": log, "cg_iterations": cg}
+    lift = torch.zeros(T, dtype=DT)
+    if cfg.floor_projection:
+        x, lift = _lift_above_floor(tree, x, prob)
+    return x, {"cost": log, "cg_iterations": cg, "floor_lift_max_m": float(lift.max()) if T else 0.0,
+               "floor_lift_frames": int((lift > 0).sum())}
+
+
+def _lift_above_floor(tree: K.KinematicTree, x: torch.Tensor, prob: Problem, radius: int = 4) -> tuple:
+    """Hard floor: raise the root of every frame whose lowest collision sample is below z = 0 by that depth,
+    through a running max (+-``radius`` frames) and a centred mean (+-radius/2) so the correction is smooth and
+    still at least the depth on every frame.  Never crosses a sequence start.  Returns (x, lift (T,) m)."""
+    T = x.shape[0]
+    fk = K.forward(tree, x, prob.root_ref)
+    low = (fk.pos[:, prob.col_body, 2] + (fk.rot[:, prob.col_body, 2, :] * prob.col_local).sum(-1)).min(1).values
+    need = torch.clamp(-low, min=0)
+    if not bool((need > 0).any()):
+        return x, need
+    seq = torch.zeros(T, dtype=torch.int64)
+    if prob.starts is not None and len(prob.starts):
+        st = torch.as_tensor(np.asarray(prob.starts, np.int64))
+        seq[st[(st > 0) & (st < T)]] = 1
+        seq = torch.cumsum(seq, 0)
+    t = torch.arange(T)
+
+    def shifted(v: torch.Tensor, sh: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """``v[t + sh]`` and whether that frame exists in the same sequence."""
+        j = t + sh
+        jc = j.clamp(0, T - 1)
+        return v[jc], (j >= 0) & (j < T) & (seq[jc] == seq)
+
+    rm = need.clone()  # running max over +-radius frames (loop over offsets, vectorised over frames)
+    for k in [o for r in range(1, radius + 1) for o in (r, -r)]:
+        v, ok = shifted(need, k)
+        rm = torch.maximum(rm, torch.where(ok, v, torch.zeros_like(v)))
+    acc, cnt = rm.clone(), torch.ones(T, dtype=x.dtype)
+    for k in [o for r in range(1, max(radius // 2, 1) + 1) for o in (r, -r)]:
+        v, ok = shifted(rm, k)
+        acc = acc + torch.where(ok, v, torch.zeros_like(v))
+        cnt = cnt + ok.to(x.dtype)
+    lift = torch.maximum(acc / cnt, need)
+    x = x.clone()
+    x[:, 2] += lift
+    return x, lift

@@ -85,7 +85,7 @@ def _smooth_trajectory(robot, T, seed=0, amp=0.35):
 def test_recovers_reachable_keypoints_within_limits(robot):
     x_true = _smooth_trajectory(robot, 40)
     prob = _problem(robot, x_true)
-    cfg = SV.SolverConfig(iterations=15, w_floor=0.0)
+    cfg = SV.SolverConfig(iterations=15, w_floor=0.0, floor_projection=False)
     x, log = SV.solve(robot.tree, prob, cfg)
     fk = K.forward(robot.tree, x, prob.root_ref)
     err = (K.points_world(fk, prob.kp_body, prob.kp_local) - prob.targets).norm(dim=-1)
@@ -128,3 +128,20 @@ def test_stance_runs_break_at_sequence_starts():
     assert SV._run_ids(mask).tolist() == [-1, 0, 0, 0, 0, -1, 1, 1]
     # a batch of two sequences, the second starting at frame 3 while both feet are planted
     assert SV._run_ids(mask, np.array([0, 3])).tolist() == [-1, 0, 0, 1, 1, -1, 2, 2]
+
+
+def test_floor_projection_is_hard_and_smooth(robot):
+    T = 30
+    x = torch.zeros(T, robot.tree.num_vars, dtype=torch.float64)
+    x[:, 2] = 0.7  # 9 cm too low: the soles are below the floor on every frame
+    x[10:20, 2] = 0.6
+    prob = _problem(robot, x)
+    prob.starts = np.array([0, 15])
+    out, lift = SV._lift_above_floor(robot.tree, x, prob)
+    fk = K.forward(robot.tree, out, prob.root_ref)
+    low = K.points_world(fk, robot.col_body, robot.col_local)[..., 2].min(1).values
+    assert low.min() > -1e-9  # nothing below the floor afterwards
+    assert torch.all(lift >= 0) and torch.allclose(out[:, 6:], x[:, 6:])  # only the root height moves
+    step = (lift[1:] - lift[:-1]).abs()
+    step[14] = 0  # frame 15 starts another sequence: no smoothing across it
+    assert lift[0] < lift[12] and step[:3].max() < 1e-9 and step.max() < 0.03  # flat, then a ramp over frames
