@@ -134,6 +134,9 @@ def test_cli_retarget_is_resumable_and_writes_the_report(tmp_path):
     assert val.ok, [i.message for _, i in val.errors][:3]
     assert add_to_validation(val, tmp_path / "g.h5") == 1
     assert "retarget" in val.sequences[0].checks and "retarget_contact_error_m" in val.sequences[0].stats
+    r = run.invoke(app, ["validate", str(tmp_path / "g.h5"), "--json", str(tmp_path / "v.json")])
+    vj = json.loads((tmp_path / "v.json").read_text())
+    assert "retarget" in vj["sequences"][0]["checks"], vj["sequences"][0]["checks"]
     r = run.invoke(app, args)  # resumable: the finished batch is skipped
     assert r.exit_code == 0, r.output
     assert json.loads(rep.read_text())["job"]["counts"]["skipped"] == 1

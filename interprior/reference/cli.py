@@ -88,6 +88,11 @@ def register(app: typer.Typer) -> None:
         from interprior.reference.validate import validate_file
 
         report = validate_file(file, strict=strict, progress=True)
+        # Robot sequences also get the retargeting-quality metrics (penetration, foot sliding, contact error,
+        # joint limits, jerk); the reference layer itself never imports the retargeter.
+        from interprior.retarget.metrics import add_to_validation
+
+        add_to_validation(report, file)
         print_validation(report, quiet=quiet)
         if json_out is not None:
             atomic_write_text(json_out, json.dumps(report.to_dict(), indent=1))
