@@ -85,7 +85,7 @@ def query_throughput(mesh, grid, watertight, use_compile=False, n=212_992, seed=
     return out
 
 
-def bench_one(name, path, vhacd=True, use_compile=False, coacd=True):
+def bench_one(name, path, vhacd=True, use_compile=False, coacd=True, sdf=True):
     r = {"object": name}
     t = time.perf_counter()
     raw = load_mesh(path)
@@ -104,6 +104,8 @@ def bench_one(name, path, vhacd=True, use_compile=False, coacd=True):
                           watertight=rep.watertight)
         r["vhacd"] = {k: qv.to_dict()[k] for k in ("hull_count", "hausdorff_m", "uncovered_m", "excess_m",
                                                     "volume_ratio", "seconds")}
+    if not sdf:
+        return r
     g, info = build_sdf_grid(mesh, SdfConfig(resolution=128, thin_fraction=0.0), watertight=rep.watertight)
     r["sdf128"] = {"dims": info.dims, "voxel_mm": info.voxel_m * 1e3, "seconds": info.seconds,
                    "exact_fraction": info.exact_fraction, "sign": info.sign_method,
@@ -121,6 +123,7 @@ def main() -> None:
     ap.add_argument("--objects", default=",".join(MESHES))
     ap.add_argument("--no-vhacd", action="store_true")
     ap.add_argument("--no-coacd", action="store_true")
+    ap.add_argument("--no-sdf", action="store_true", help="decomposition only")
     ap.add_argument("--compile", action="store_true", help="also time torch.compile'd query_sdf")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "assets.json"))
     args = ap.parse_args()
@@ -133,7 +136,8 @@ def main() -> None:
         if not MESHES[name].is_file():
             print(f"skip {name}: {MESHES[name]} missing")
             continue
-        rows.append(bench_one(name, MESHES[name], not args.no_vhacd, args.compile, not args.no_coacd))
+        rows.append(bench_one(name, MESHES[name], not args.no_vhacd, args.compile, not args.no_coacd,
+                              not args.no_sdf))
         print(json.dumps(rows[-1], default=str), flush=True)
         _write(rows, args.out)  # after every object: a long run interrupted still leaves its figures
     t = Table(title="object assets (2-core CPU; times in s, distances in mm)")
@@ -141,16 +145,16 @@ def main() -> None:
               "thin-rule dims / s / max err vox", "query M pts/s (dist, +vec) / direct / x"):
         t.add_column(c)
     for r in rows:
-        c, v, s, a, q = r.get("coacd"), r.get("vhacd"), r["sdf128"], r["sdf_thin"], r["query"]
+        c, v, s, a, q = r.get("coacd"), r.get("vhacd"), r.get("sdf128"), r.get("sdf_thin"), r.get("query")
         t.add_row(r["object"], f"{r['faces']:,}",
                   f"{c['hull_count']} / {c['hausdorff_m'] * 1e3:.1f} / {c['volume_ratio']:.2f} / {c['seconds']:.1f}"
                   if c else "-",
                   f"{v['hull_count']} / {v['hausdorff_m'] * 1e3:.1f} / {v['volume_ratio']:.2f} / {v['seconds']:.1f}"
                   if v else "-",
-                  f"{s['seconds']:.2f} / {s['max_err_voxel']:.2f}",
-                  f"{'x'.join(map(str, a['dims']))} / {a['seconds']:.1f} / {a['max_err_voxel']:.2f}",
+                  f"{s['seconds']:.2f} / {s['max_err_voxel']:.2f}" if s else "-",
+                  f"{'x'.join(map(str, a['dims']))} / {a['seconds']:.1f} / {a['max_err_voxel']:.2f}" if a else "-",
                   f"{q['grid_dist_Mpts_s']:.1f}, {q['grid_dist_vec_Mpts_s']:.1f} / {q['direct_libigl_Mpts_s']:.2f} / "
-                  f"{q['speedup']:.0f}")
+                  f"{q['speedup']:.0f}" if q else "-")
     Console().print(t)
     print(f"wrote {_write(rows, args.out)}")
 
