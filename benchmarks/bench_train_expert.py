@@ -59,8 +59,10 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=3, help="PPO epochs per iteration (InterMimic: 6)")
     ap.add_argument("--action-mode", default="residual", choices=["absolute", "residual"],
                     help="PD targets absolute (paper) or reference-relative (fewer samples to a usable policy)")
+    ap.add_argument("--residual-scale", type=float, default=0.5, help="rad per unit action in residual mode")
     ap.add_argument("--out", default=str(REPO / "runs" / "bench_expert"))
     ap.add_argument("--sequence", default="OMOMO_new/sub2_largetable_000.pt")
+    ap.add_argument("--results-name", default=None, help="file name under benchmarks/results/")
     args = ap.parse_args()
 
     from interprior.train.config import ExpertConfig, apply_overrides
@@ -78,6 +80,7 @@ def main() -> None:
     cfg = apply_overrides(ExpertConfig(), {"corpus": str(corpus), "out": str(out / "run"), "num_envs": args.envs,
                                            "max_iterations": 100000, "max_minutes": args.minutes,
                                            "save_interval": 10, "action_mode": args.action_mode,
+                                           "residual_scale": args.residual_scale,
                                            "ppo": {"learning_rate": args.lr, "num_learning_epochs": args.epochs}})
     console.print(f"[bold]bench_train_expert[/]: {args.sequence}, {args.envs} envs, {args.minutes:g} min; "
                   f"changed from Table B / InterMimic: learning_rate {args.lr:g} (2e-5), epochs {args.epochs} (6), "
@@ -100,7 +103,7 @@ def main() -> None:
     res = {
         "sequence": args.sequence, "envs": args.envs, "minutes": wall / 60, "iterations": summary["iterations"],
         "env_steps": summary["env_steps"], "learning_rate": args.lr, "epochs": args.epochs,
-        "action_mode": args.action_mode,
+        "action_mode": args.action_mode, "residual_scale": args.residual_scale,
         "load_average_at_end": __import__("os").getloadavg()[0],
         "train_episode_length": {"untrained": first["episode_length"], "trained": mean(tail, "episode_length")},
         "train_track_reward": {"untrained": first["track"], "trained": mean(tail, "track")},
@@ -129,7 +132,7 @@ def main() -> None:
                   f"{res['env_steps_per_s']:,.0f} env-steps/s overall, {res['collect_env_steps_per_s']:,.0f} while "
                   f"collecting; PPO update {res['update_s']:.2f} s / iteration ({args.envs * cfg.ppo.horizon} samples "
                   f"x {cfg.ppo.num_learning_epochs} epochs, bf16)")
-    dest = REPO / "benchmarks" / "results" / "train_expert.json"
+    dest = REPO / "benchmarks" / "results" / (args.results_name or "train_expert.json")
     dest.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(dest, json.dumps(res, indent=1))
     console.print(f"wrote {dest}")
