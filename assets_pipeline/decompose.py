@@ -152,18 +152,19 @@ def decompose(mesh, cfg: DecomposeConfig | None = None, watertight: bool | None 
     t0 = time.perf_counter()
     tol = cfg.max_excess_m or max(0.010, 0.01 * float(np.linalg.norm(mesh.extents)))
     if cfg.method == "coacd":
-        best = None
+        best, attempts = None, []
         for thr in (cfg.threshold, *cfg.retry_thresholds):
             hulls = convex_hulls(_coacd(mesh, cfg, thr))
             q = hull_quality(mesh, hulls, cfg.quality_samples, cfg.seed, watertight)
             q.method, q.threshold = "coacd", thr
             attempt = {"threshold": thr, "hulls": q.hull_count, "excess_m": q.excess_m, "uncovered_m": q.uncovered_m}
+            attempts.append(attempt)
             if best is None or q.hausdorff_m < best[1].hausdorff_m:
                 best = (hulls, q)
-            best[1].attempts.append(attempt)
             if q.hull_count and q.excess_m <= tol and q.uncovered_m <= tol:
                 break
         hulls, q = best
+        q.attempts = attempts  # every try, in order (the best one is kept)
     elif cfg.method == "vhacd":
         hulls = convex_hulls(_vhacd(mesh, cfg))
         q = hull_quality(mesh, hulls, cfg.quality_samples, cfg.seed, watertight)

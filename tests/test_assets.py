@@ -107,6 +107,7 @@ def test_coacd_splits_the_l_and_reports_quality():
     assert 2 <= q.hull_count <= 4
     assert q.volume_ratio == pytest.approx(1.0, abs=0.02)
     assert q.hausdorff_m < 0.005
+    assert [a["threshold"] for a in q.attempts] == [0.05]  # good enough at once: no thin-part retry
     one = trimesh.convex.convex_hull(l_shape().vertices)  # a single hull swallows the corner
     assert one.volume / 0.007 > 1.5
 
