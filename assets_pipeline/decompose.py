@@ -159,9 +159,12 @@ def decompose(mesh, cfg: DecomposeConfig | None = None, watertight: bool | None 
             q.method, q.threshold = "coacd", thr
             attempt = {"threshold": thr, "hulls": q.hull_count, "excess_m": q.excess_m, "uncovered_m": q.uncovered_m}
             attempts.append(attempt)
+            improved = best is None or q.hausdorff_m < 0.8 * best[1].hausdorff_m
             if best is None or q.hausdorff_m < best[1].hausdorff_m:
                 best = (hulls, q)
             if q.hull_count and q.excess_m <= tol and q.uncovered_m <= tol:
+                break
+            if not improved:  # a finer threshold did not help (measured: large table 24.2 -> 24.4 -> 24.9 mm)
                 break
         hulls, q = best
         q.attempts = attempts  # every try, in order (the best one is kept)
