@@ -166,9 +166,14 @@ class HoiVecEnv:
         """The simulated world-frame state of every env as a float32 :class:`HoiState` (N,)."""
         sc, f = self.scene, self.backend.fields()
         ids = self._read_ids
-        tt = lambda a: torch.from_numpy(np.asarray(a)) if isinstance(a, np.ndarray) else a  # noqa: E731
-        xpos, xquat = tt(f["xpos"])[:, ids].float(), tt(f["xquat"])[:, ids].float()
-        cvel, com = tt(f["cvel"])[:, ids].float(), tt(f["subtree_com"])[:, self._read_root].float()
+        # Gather the rows first: the backend's live numpy views are read-only, the gathered copy is not.
+        def tt(a, idx):
+            if isinstance(a, np.ndarray):
+                return torch.from_numpy(a[:, np.asarray(idx)])
+            return a[:, torch.as_tensor(idx, device=a.device)]
+
+        xpos, xquat = tt(f["xpos"], ids).float(), tt(f["xquat"], ids).float()
+        cvel, com = tt(f["cvel"], ids).float(), tt(f["subtree_com"], self._read_root).float()
         ang = cvel[..., :3]
         lin = cvel[..., 3:] + torch.linalg.cross(ang, xpos - com, dim=-1)  # velocity of each body origin
         nb = sc.num_bodies
@@ -177,7 +182,7 @@ class HoiVecEnv:
         if sc.object_body_id >= 0:
             st.obj_pos, st.obj_quat, st.obj_lin_vel, st.obj_ang_vel = xpos[:, nb], xquat[:, nb], lin[:, nb], ang[:, nb]
             if sc.contact_adr is not None:
-                st.contact = (tt(f["sensordata"])[:, sc.contact_adr] > 0).float()
+                st.contact = (tt(f["sensordata"], sc.contact_adr) > 0).float()
             if sc.sdf is not None:
                 st = interaction_from_sdf(st, self._sdf)
         return st
