@@ -28,10 +28,10 @@ def _convert_all(root, **opts):
 
 
 def test_files_have_the_documented_quirks(omomo_tree):
-    import joblib
+    from interprior.safe_load import load_pickle
 
     root, _ = omomo_tree
-    data = joblib.load(root / "train_diffusion_manip_seq_joints24.p")
+    data = load_pickle(root / "train_diffusion_manip_seq_joints24.p")  # the generated file is plain data
     seq = data[0]
     assert set(data) == {0, 1} and seq["obj_trans"].shape[1:] == (3, 1) and seq["betas"].shape == (1, 16)
     assert seq["obj_scale"].shape == (seq["trans"].shape[0],) and seq["obj_scale"][0] != 1.0
@@ -83,7 +83,9 @@ def test_heading_canonicalisation_keeps_the_interaction(omomo_tree):
 def _tamper(root: Path, tmp_path: Path, fn) -> Path:
     import joblib
 
-    data = joblib.load(root / "train_diffusion_manip_seq_joints24.p")
+    from interprior.safe_load import load_pickle
+
+    data = load_pickle(root / "train_diffusion_manip_seq_joints24.p")
     fn(data[0])
     out = tmp_path / "bad"
     (out / "captured_objects").mkdir(parents=True, exist_ok=True)
