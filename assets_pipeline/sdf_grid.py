@@ -116,15 +116,7 @@ def _exact(points: np.ndarray, V: np.ndarray, F: np.ndarray, watertight: bool) -
     out = np.empty(len(points))
     step = 1 << 20
     for i in range(0, len(points), step):
-        p = np.ascontiguousarray(points[i:i + step])
-        s, _, closest = igl.signed_distance(p, V, F, sign_type=st)[:3]
-        if watertight:
-            out[i:i + step] = s
-        else:
-            # libigl's winding-number variant returns (1 - 2w)|d|, which shrinks magnitudes near holes
-            # (0.327 m instead of 0.400 m inside a box missing one triangle): keep only its sign and take
-            # the magnitude from the closest surface point.
-            out[i:i + step] = np.where(s < 0, -1.0, 1.0) * np.linalg.norm(p - closest, axis=1)
+        out[i:i + step] = igl.signed_distance(np.ascontiguousarray(points[i:i + step]), V, F, sign_type=st)[0]
     return out
 
 

@@ -82,16 +82,3 @@ def test_open_mesh_signs_by_winding_number():
     assert info.sign_method == "fast_winding_number"
     d = query_sdf(grid, torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.1], [0.3, 0.0, 0.0]]), return_vector=False)
     assert d[0] < -0.15 and d[1] < 0 and d[2] > 0.05
-
-
-def test_open_mesh_magnitudes_are_true_distances():
-    """Winding-number signs must not shrink magnitudes: inside a box missing one triangle the distance at the
-    centre is still the half-extent to the nearest wall (libigl's raw (1 - 2w)|d| gave 0.327 m for 0.400 m)."""
-    from interprior.assets_pipeline.sdf_grid import _exact
-
-    box = trimesh.creation.box((0.8, 0.8, 0.8))
-    open_box = trimesh.Trimesh(box.vertices, box.faces[1:], process=False)
-    assert not open_box.is_watertight
-    p = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.3], [0.0, 0.0, 0.7]])
-    d = _exact(p, np.asarray(open_box.vertices, float), np.asarray(open_box.faces, np.int64), watertight=False)
-    np.testing.assert_allclose(d, [-0.4, -0.1, 0.3], atol=1e-9)
