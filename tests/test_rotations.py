@@ -108,3 +108,35 @@ def test_torch_matrix_to_quat_and_mul():
 def test_bad_shapes_named():
     with pytest.raises(ValueError, match="quat"):
         R.quat_to_matrix(np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize("shape", [(300, 52, 4), (1, 5000, 4), (2, 4096, 4)])
+def test_compiled_angular_velocity_equals_numpy_path(shape):
+    """Long numpy tracks take the numba kernel; it must equal the vectorised path (sign flips included)."""
+    pytest.importorskip("numba")
+    g = np.random.default_rng(5)
+    aa = np.cumsum(g.normal(scale=0.05, size=shape[:-1] + (3,)), axis=0)
+    q = R.axis_angle_to_quat(aa)
+    q[::3] *= -1
+    for dtype, tol in ((np.float64, 1e-9), (np.float32, 5e-5)):
+        qd = q.astype(dtype)
+        fast = R.angular_velocity(qd, 30.0)
+        slow = R.angular_velocity(torch.from_numpy(qd), 30.0).numpy()  # torch input: vectorised path
+        assert fast.dtype == dtype and fast.shape == shape[:-1] + (3,)
+        np.testing.assert_allclose(fast, slow, atol=tol)
+
+
+def test_compiled_quat_mul_equals_numpy_path():
+    pytest.importorskip("numba")
+    g = np.random.default_rng(6)
+    a = R.quat_normalize(g.normal(size=(200, 51, 4)))
+    b = R.quat_normalize(g.normal(size=(200, 51, 4)))
+    for dtype in (np.float64, np.float32):
+        fast = R.quat_mul(a.astype(dtype), b.astype(dtype))
+        slow = R.quat_mul(torch.from_numpy(a.astype(dtype)), torch.from_numpy(b.astype(dtype))).numpy()
+        assert fast.dtype == dtype
+        np.testing.assert_allclose(fast, slow, atol=1e-6 if dtype == np.float32 else 1e-12)
+    # non-contiguous views (the parent gather of a local-rotation computation) work too
+    q = a.astype(np.float32)
+    np.testing.assert_allclose(R.quat_mul(q[:, ::-1], q), R.quat_mul(torch.from_numpy(q[:, ::-1].copy()),
+                                                                      torch.from_numpy(q)).numpy(), atol=1e-6)

@@ -129,6 +129,11 @@ quat_inverse = quat_conjugate
 
 def quat_mul(a: Array, b: Array) -> Array:
     """Hamilton product ``a * b`` of wxyz quaternions (apply ``b`` first, then ``a``); broadcasts."""
+    if (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and a.dtype == b.dtype
+            and a.dtype in (np.float32, np.float64) and a.size >= 4096):
+        fast = _numba_kernels()
+        if fast is not None:  # long same-shape numpy arrays: one compiled pass, no temporaries
+            return fast.quat_mul(a, b)
     xp = _ns(a if _is_torch(a) else b)
     aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
@@ -412,12 +417,31 @@ def angular_velocity(q: np.ndarray | Array, fps: float) -> Array:
     Backward differences ``log(q_t * q_{t-1}^-1) * fps`` placed at frame t; frame 0 copies frame 1
     (zero for a single frame).  Shape ``(T, ..., 3)``.
     """
+    if isinstance(q, np.ndarray) and q.dtype in (np.float32, np.float64) and q.size >= 4096:
+        fast = _numba_kernels()
+        if fast is not None:  # long numpy tracks: one compiled pass instead of ~30 array temporaries
+            return fast.angular_velocity(q, fps)
     xp = _ns(q)
     if q.shape[0] < 2:
         return q[..., 1:] * 0.0
     dq = quat_mul(q[1:], quat_conjugate(q[:-1]))
     w = quat_to_axis_angle(dq) * fps
     return xp.cat([w[:1], w], axis=0)
+
+
+def _numba_kernels():
+    """The compiled kernels module, or None where numba is not installed (the numpy paths are used then)."""
+    global _NUMBA
+    if _NUMBA is None:
+        try:
+            from interprior.geometry import _rotations_numba as mod
+        except ImportError:
+            mod = False
+        _NUMBA = mod
+    return _NUMBA or None
+
+
+_NUMBA = None
 
 
 def linear_velocity(p: Array, fps: float) -> Array:
