@@ -31,3 +31,15 @@ def fixture_path(*parts: str) -> Path:
     if not p.exists():
         pytest.skip(f"real fixture {p} not available")
     return p
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Torch on one thread for the module: two torch threads beside other busy processes on 2 cores are
+    10-40x slower (measurements.md §6)."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

@@ -13,14 +13,7 @@ from tensordict import TensorDict
 from interprior.errors import InputError
 from interprior.policies.expert import ExpertActor, ExpertCritic
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Two torch threads beside other busy processes on 2 cores are 10-40x slower (measurements.md §6)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_table_b_defaults():
