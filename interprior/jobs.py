@@ -207,14 +207,24 @@ def _iter_local(pending: list[Task], parts: Path, jobs: int) -> Iterator[TaskOut
     if method == "forkserver":  # workers fork from a server that already imported the heavy modules
         ctx.set_forkserver_preload(list(_PRELOAD))
     queue = list(pending)
-    while queue:  # a pool whose worker died (OOM kill, segfault) is replaced; its in-flight tasks are failed
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+    suspects: list[Task] = []  # tasks in flight when a worker died: rerun one at a time to find the culprit
+    while queue or suspects:
+        isolate = bool(suspects)
+        source = suspects if isolate else queue
+        limit = 1 if isolate else 2 * jobs  # bounded in-flight queue: memory stays flat
+        with ProcessPoolExecutor(max_workers=1 if isolate else jobs, mp_context=ctx) as pool:
             futures: dict = {}
             broken = False
-            while (queue or futures) and not broken:
-                while queue and len(futures) < 2 * jobs:  # bounded in-flight queue: memory stays flat
-                    task = queue.pop(0)
-                    futures[pool.submit(execute_task, task, str(parts))] = task
+            while (source or futures) and not broken:
+                while source and len(futures) < limit and not broken:
+                    task = source.pop(0)
+                    try:
+                        futures[pool.submit(execute_task, task, str(parts))] = task
+                    except BrokenProcessPool:  # a worker died after the last wait(); keep the task for later
+                        source.insert(0, task)
+                        broken = True
+                if not futures:
+                    break
                 done, _ = wait(futures, return_when=FIRST_COMPLETED)
                 for fut in done:
                     task = futures.pop(fut)
@@ -222,9 +232,18 @@ def _iter_local(pending: list[Task], parts: Path, jobs: int) -> Iterator[TaskOut
                         yield fut.result()
                     except BrokenProcessPool:
                         broken = True
-                        yield _died(task)
+                        if isolate:  # alone in its pool: this task killed the worker
+                            yield _died(task)
+                        else:
+                            suspects.append(task)
+            # a pool whose worker died (OOM kill, segfault) is replaced: the other in-flight tasks become
+            # suspects too, and the isolation pass tells the culprit from the bystanders
             for task in futures.values():
-                yield _died(task)
+                if isolate:
+                    yield _died(task)
+                else:
+                    suspects.append(task)
+            futures.clear()
 
 
 def _died(task: Task) -> TaskOutcome:

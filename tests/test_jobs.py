@@ -56,12 +56,12 @@ def test_a_dying_worker_does_not_stop_the_pool(tmp_path):
     tasks = _tasks(6)
     tasks[2] = Task(key="seq02", fn=toy_shard, args=("seq02", 20, 0.0, "die"), source="/data/seq02.npz")
     report = run_job(tasks, tmp_path / "d.h5", jobs=2, progress=False)
-    failed = {o.key for o in report.failed}
-    # the tasks in flight with it fail too (at most 2 x jobs); the pool is replaced and the queue goes on
-    assert "seq02" in failed and len(failed) <= 4 and report.counts()["done"] == 6 - len(failed) >= 2
-    assert all("worker process died" in o.error["reason"] for o in report.failed)
+    # the pool is replaced; the tasks in flight with the dying one are rerun one at a time, so only the
+    # culprit fails and every bystander still converts
+    assert {o.key for o in report.failed} == {"seq02"} and report.counts()["done"] == 5
+    assert "worker process died" in report.failed[0].error["reason"]
     report = run_job(_tasks(6), tmp_path / "d.h5", progress=False)  # the rerun finishes the rest
-    assert report.ok and report.counts()["done"] == len(failed)
+    assert report.ok and report.counts() == {"done": 1, "skipped": 5, "failed": 0}
 
 
 def test_a_changed_configuration_redoes_everything(tmp_path):
