@@ -215,3 +215,43 @@ def test_shape_conditioned_on_betas_with_synthetic_model_files(tmp_path):
     thigh = BODY_NAMES.index("L_Knee")
     assert abs(np.linalg.norm(other.joints[thigh] - other.joints[1]) - np.linalg.norm(sk.joints[thigh] - sk.joints[1])) > 1e-3
     # registry path: get_embodiment(...).build_spec(betas) reaches the same builder (via $INTERPRIOR_BODY_MODELS)
+
+
+def test_skeleton_read_back_from_body_poses_is_the_recording_model(omomo):
+    """Body poses recorded by MuJoCo's FK of omomo.xml (a real subject's humanoid) at random configurations give back
+    exactly that model's body offsets, and the humanoid built from them has omomo's joint positions."""
+    from interprior.embodiments.smplx_humanoid import skeleton_from_body_poses
+
+    rng = np.random.default_rng(1)
+    d = mujoco.MjData(omomo)
+    pos, quat = [], []
+    for _ in range(20):
+        d.qpos[:3] = rng.uniform(-1, 1, 3)
+        d.qpos[3:7] = R.quat_normalize(rng.normal(size=4))
+        d.qpos[7:] = rng.uniform(-0.8, 0.8, 153)
+        mujoco.mj_kinematics(omomo, d)
+        pos.append(d.xpos[1:53].copy())
+        quat.append(d.xquat[1:53].copy())
+    sk = skeleton_from_body_poses(np.stack(pos), np.stack(quat))
+    assert sk.kind == "reference"
+    np.testing.assert_allclose(sk.joints[1:] - sk.joints[PARENTS[1:]], omomo.body_pos[2:53], atol=1e-9)
+    built = build_humanoid_spec(skeleton=sk).compile()
+    np.testing.assert_allclose(built.body_pos[2:53], omomo.body_pos[2:53], atol=1e-9)
+    # the embodiment registry and the scene builder pass it through
+    m = get_embodiment("smplx_humanoid").build_spec(skeleton=sk).compile()
+    np.testing.assert_allclose(m.body_pos[2:53], omomo.body_pos[2:53], atol=1e-9)
+
+
+def test_skeleton_from_non_rigid_body_poses_is_refused():
+    from interprior.embodiments.smplx_humanoid import skeleton_from_body_poses
+
+    m = build_humanoid_spec().compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    pos = np.stack([d.xpos[1:53].copy()] * 3)
+    quat = np.stack([d.xquat[1:53].copy()] * 3)
+    pos[1, BODY_NAMES.index("L_Knee")] += [0.0, 0.0, 0.05]  # the thigh stretches by 5 cm in frame 1
+    with pytest.raises(ValueError, match=r"vary by 5\.0 cm.*worst L_(Knee|Ankle)"):
+        skeleton_from_body_poses(pos, quat, tolerance=0.01)
+    with pytest.raises(ValueError, match=r"\(T, 52, 3\)"):
+        skeleton_from_body_poses(pos[:, :30], quat[:, :30])

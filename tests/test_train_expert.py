@@ -200,3 +200,29 @@ def test_residual_action_map_targets_next_reference_frame(demo_corpus, tmp_path)
     assert torch.all(((d - 0.25).abs() < 1e-6) | (ctrl[:, 10] + 0.25 > hi))  # 0.25 rad per unit
     with pytest.raises(Exception, match="action_mode"):
         build_expert_env(tiny_cfg(demo_corpus, tmp_path / "bad", action_mode="relative"), 1)
+
+
+def test_humanoid_fitted_to_the_real_reference_starts_on_it(tmp_path):
+    """On the real InterMimic table-carry fixture the run's humanoid is fitted to the subject's skeleton: after the
+    reference-state reset (no noise) its bodies sit on the reference within 1.5 cm; the β = 0 mean shape, 6 cm
+    shorter, starts about 4 cm off on average."""
+    from conftest import fixture_path
+
+    src = fixture_path("intermimic", "OMOMO_new", "sub2_largetable_000.pt")
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from bench_train_expert import convert_fixture
+
+    from interprior.train.evaluate import _start_at_first_frames
+    from interprior.train.expert import build_expert_env
+
+    corpus = convert_fixture(tmp_path / "table.h5", str(src.relative_to(src.parents[1])))
+    err = {}
+    for sk in ("reference", "mean_shape"):
+        cfg = tiny_cfg(corpus, tmp_path / sk, skeleton=sk)
+        env, _, _ = build_expert_env(cfg, 2)
+        assert env.scene.meta["skeleton"] == ("reference" if sk == "reference" else "default")
+        env.reset()
+        _start_at_first_frames(env, torch.zeros(2, dtype=torch.long))
+        state, (ref, _) = env.read_state(), env.reference(0)
+        err[sk] = float((state.body_pos - ref.body_pos).norm(dim=-1).mean())
+    assert err["reference"] < 0.015 and err["mean_shape"] > 0.03, err

@@ -77,6 +77,7 @@ class ExpertConfig:
     action_scale: float | None = None  # None: 1.5 rad per unit exp-map (humanoid), x 1 of 0.25 effort/kp (G1)
     action_mode: str = "absolute"  # absolute PD targets (paper) | residual: q_ref(t+1) + residual_scale * a
     residual_scale: float = 0.5  # rad per unit action in residual mode (G1: x 0.25 effort/kp)
+    skeleton: str = "reference"  # SMPL-X humanoid rest skeleton: reference (fitted to the run's body poses) | mean_shape
     g1_table_c: bool = True  # G1: multiply the Table C regularisers into the reward (interprior.train.g1_terms)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)

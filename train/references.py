@@ -93,12 +93,47 @@ def load_run_references(corpus: str, embodiment: str, sequence_ids: list[str] | 
     return RunReferences(seqs, mesh, emb, fmt, skipped)
 
 
-def build_run_scene(refs: RunReferences):
-    """Scene + motion library of a run."""
+SKELETONS = ("reference", "mean_shape")
+
+
+def run_skeleton(refs: RunReferences, source: str = "corpus", spread_warn: float = 0.02):
+    """The SMPL-X humanoid's rest skeleton fitted to the run's references (``skeleton="reference"``).
+
+    Each sequence's body offsets are read back from its body poses
+    (:func:`interprior.embodiments.smplx_humanoid.skeleton_from_body_poses`); the run uses the per-joint median
+    over sequences, and warns when subjects differ by more than ``spread_warn`` m (one MuJoCo model serves every
+    env, so a many-subject run tracks the median subject).  Without it the mean-shape humanoid is 6 cm shorter
+    than e.g. the InterMimic OMOMO subjects and the untrained policy starts 4 cm off its reference on average."""
+    import warnings
+
+    from interprior.embodiments import smplx_humanoid as H
+
+    fits = []
+    for s in refs.sequences:
+        try:
+            fits.append(H.skeleton_from_body_poses(s.human.body_pos, s.human.body_quat, f"{source}:{s.sequence_id}"))
+        except ValueError as exc:
+            raise InputError(source, f"sequences/{s.sequence_id}/human/body_quat",
+                             f"{exc}; train with skeleton='mean_shape' instead") from exc
+    joints = np.stack([f.joints for f in fits])
+    med = np.median(joints, axis=0)
+    spread = float(np.linalg.norm(joints - med, axis=-1).max())
+    if spread > spread_warn:
+        warnings.warn(f"{source}: the run's {len(fits)} sequences come from different body shapes (joints differ "
+                      f"by up to {spread * 100:.1f} cm); the simulated humanoid uses the median skeleton", stacklevel=2)
+    return H.HumanoidSkeleton(joints=med, kind="reference")
+
+
+def build_run_scene(refs: RunReferences, skeleton: str = "reference"):
+    """Scene + motion library of a run.  ``skeleton`` (SMPL-X humanoid only): ``"reference"`` fits the humanoid's
+    rest skeleton to the references (:func:`run_skeleton`), ``"mean_shape"`` uses the built-in β = 0 one."""
     from interprior.sim.reset import MotionLibrary
     from interprior.sim.scene import build_embodiment_scene
 
-    scene = build_embodiment_scene(refs.embodiment, scene_object(refs.mesh))
+    if skeleton not in SKELETONS:
+        raise InputError("config", "skeleton", f"expected one of {SKELETONS}, got {skeleton!r}")
+    sk = run_skeleton(refs) if skeleton == "reference" and refs.embodiment == "smplx_humanoid" else None
+    scene = build_embodiment_scene(refs.embodiment, scene_object(refs.mesh), skeleton=sk)
     lib = MotionLibrary.from_sequences(refs.sequences, scene, refs.dof_format)
     return scene, lib
 

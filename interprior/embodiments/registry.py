@@ -52,12 +52,16 @@ class EmbodimentSpec:
     attrs: dict = field(default_factory=dict, compare=False)
 
     # ------------------------------------------------------------------ models
-    def build_spec(self, betas: np.ndarray | None = None):
-        """A fresh ``mujoco.MjSpec`` of the robot (free root, no floor). ``betas`` (S,) only for shape-conditioned
-        embodiments (the SMPL-X humanoid; needs model files); None = the default/mean shape."""
-        if betas is not None and not self.attrs.get("shape_conditioned", False):
-            raise ValueError(f"embodiment {self.name!r} is not shape-conditioned; betas must be None")
-        return self._builder(betas) if self.attrs.get("shape_conditioned", False) else self._builder()
+    def build_spec(self, betas: np.ndarray | None = None, skeleton=None):
+        """A fresh ``mujoco.MjSpec`` of the robot (free root, no floor). ``betas`` (S,) or a ``skeleton`` (e.g.
+        :func:`interprior.embodiments.smplx_humanoid.skeleton_from_body_poses`) only for shape-conditioned
+        embodiments (the SMPL-X humanoid; betas need model files); None = the default/mean shape."""
+        shaped = self.attrs.get("shape_conditioned", False)
+        if (betas is not None or skeleton is not None) and not shaped:
+            raise ValueError(f"embodiment {self.name!r} is not shape-conditioned; betas/skeleton must be None")
+        if not shaped:
+            return self._builder()
+        return self._builder(betas, skeleton) if skeleton is not None else self._builder(betas)
 
     def compile(self, betas: np.ndarray | None = None):
         """``build_spec(betas).compile()`` -> ``mujoco.MjModel``."""

@@ -102,7 +102,8 @@ def hinge_ranges_deg(body: str) -> np.ndarray:
 @dataclass(frozen=True)
 class HumanoidSkeleton:
     """Rest skeleton in InterMimic order: ``joints (52, 3)`` z-up metres relative to the pelvis joint, ``kind``
-    "model" (from betas + model files) or "mean_shape" (β = 0 table), and ``betas`` used (or None)."""
+    "model" (from betas + model files), "mean_shape" (β = 0 table) or "reference" (read back from a reference's
+    body poses, :func:`skeleton_from_body_poses`), and ``betas`` used (or None)."""
 
     joints: np.ndarray
     kind: str
@@ -141,6 +142,42 @@ def humanoid_skeleton(betas: np.ndarray | None = None, gender: str = "neutral", 
     shape = HS.shape_from_vertices(SK.yup_to_zup(rest_vertices) - root, weights, joints - root, PARENTS,
                                    faces=a.faces)
     return HumanoidSkeleton(joints=joints - root, kind="model", betas=betas, shape=shape)
+
+
+def skeleton_from_body_poses(body_pos: np.ndarray, body_quat: np.ndarray, source: str = "reference",
+                             tolerance: float = 0.01) -> HumanoidSkeleton:
+    """The rest skeleton a reference was recorded with, read back from its body poses (no model files needed).
+
+    The humanoid's body frames are world-aligned at rest, so for every frame ``R_parent^T (p_child - p_parent)``
+    is the child's constant offset in the parent frame; the median over frames (and over sequences, when the
+    arrays are concatenated) is taken.  A reference whose offsets are not rigid (spread > ``tolerance`` m: not
+    humanoid body poses in InterMimic order, or several subjects mixed) is refused.
+
+    Args:
+      body_pos: (T, 52, 3) world positions, m, z-up, InterMimic body order. body_quat: (T, 52, 4) world wxyz.
+    Returns:
+      :class:`HumanoidSkeleton` with ``kind="reference"`` (joints relative to the pelvis joint, z-up m).
+    """
+    from interprior.geometry import rotations as R
+
+    pos = np.asarray(body_pos, dtype=np.float64)
+    quat = np.asarray(body_quat, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[1:] != (len(BODY_NAMES), 3) or quat.shape != pos.shape[:2] + (4,):
+        raise ValueError(f"{source}: expected body_pos (T, 52, 3) and body_quat (T, 52, 4), got {pos.shape} and "
+                         f"{quat.shape}")
+    child = np.arange(1, len(BODY_NAMES))
+    par = PARENTS[child]
+    rel = R.quat_rotate(R.quat_conjugate(quat[:, par]), pos[:, child] - pos[:, par])  # (T, 51, 3) parent frame
+    offsets = np.median(rel, axis=0)
+    spread = float(np.abs(rel - offsets).max()) if len(rel) else 0.0
+    if spread > tolerance:
+        worst = BODY_NAMES[1 + int(np.abs(rel - offsets).max(axis=(0, 2)).argmax())]
+        raise ValueError(f"{source}: body offsets vary by {spread * 100:.1f} cm over frames (worst {worst}); not one "
+                         f"rigid SMPL-X humanoid skeleton")
+    joints = np.zeros((len(BODY_NAMES), 3))
+    for i in child:  # parents precede children in InterMimic order
+        joints[i] = joints[PARENTS[i]] + offsets[i - 1]
+    return HumanoidSkeleton(joints=joints, kind="reference")
 
 
 # ------------------------------------------------------------------------------------------ builder
@@ -216,8 +253,8 @@ FOOT_BODIES = ("L_Ankle", "L_Toe", "R_Ankle", "R_Toe")
 def embodiment_spec():
     from interprior.embodiments.registry import EmbodimentSpec
 
-    def builder(betas=None):
-        return build_humanoid_spec(betas)
+    def builder(betas=None, skeleton=None):
+        return build_humanoid_spec(betas, skeleton=skeleton)
 
     return EmbodimentSpec(
         name="smplx_humanoid", kind="smplx_humanoid",

@@ -239,16 +239,19 @@ def default_scene_config(embodiment: str) -> SceneConfig:
 
 
 def build_embodiment_scene(embodiment: str, obj=None, cfg: SceneConfig | None = None, sdf: SdfGrid | None = None,
-                           betas=None) -> Scene:
+                           betas=None, skeleton=None) -> Scene:
     """:func:`build_scene` for a registered embodiment (``interprior.embodiments.get_embodiment``); ``cfg`` defaults
-    to :func:`default_scene_config` (control always at 30 Hz)."""
+    to :func:`default_scene_config` (control always at 30 Hz).  ``betas`` / ``skeleton``: the body shape of a
+    shape-conditioned embodiment (see ``EmbodimentSpec.build_spec``)."""
     from interprior.embodiments import get_embodiment
 
     cfg = cfg if cfg is not None else default_scene_config(embodiment)
 
     emb = get_embodiment(embodiment)
-    spec = emb.build_spec(betas=betas) if betas is not None else emb.build_spec()
-    meta = {"embodiment": emb.name, "hand_bodies": list(getattr(emb, "hand_bodies", []) or []),
+    spec = emb.build_spec(betas=betas, skeleton=skeleton) if betas is not None or skeleton is not None \
+        else emb.build_spec()
+    body_shape = getattr(skeleton, "kind", "model" if betas is not None else "default")
+    meta = {"embodiment": emb.name, "skeleton": body_shape, "hand_bodies": list(getattr(emb, "hand_bodies", []) or []),
             "key_bodies": list(getattr(emb, "key_bodies", []) or []),
             "contact_bodies": list(getattr(emb, "contact_bodies", []) or []),
             "fingertip_bodies": list(getattr(emb, "fingertip_bodies", []) or []),
