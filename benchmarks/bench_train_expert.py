@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 FIXTURE = REPO / ".." / "shared" / "fixtures" / "intermimic"
 
 
-def convert_fixture(out: Path, name: str = "OMOMO_new/sub2_largetable_000.pt") -> Path:
+def convert_fixture(out: Path, name: str = "OMOMO_new/sub2_largetable_000.pt", assets: bool = True) -> Path:
     from interprior.datasets.common import ConvertOptions
     from interprior.datasets.intermimic import convert_tensor, load_tensor
 
@@ -48,7 +48,14 @@ def convert_fixture(out: Path, name: str = "OMOMO_new/sub2_largetable_000.pt") -
     seq.meta.embodiment = "smplx_humanoid"
     corpus = S.Corpus(embodiments={"smplx_humanoid": get_embodiment("smplx_humanoid").to_reference()},
                       objects=conv.objects, sequences={seq.sequence_id: seq}, attrs={"fps": 30.0})
-    return write_corpus(out, corpus)
+    path = write_corpus(out, corpus)
+    if assets:  # CoACD hulls, SDF and mass properties into /objects (cached by mesh sha256 under assets/)
+        from interprior.assets_pipeline.corpus import fill_corpus_objects
+
+        _, failures = fill_corpus_objects(path, Path(out).parent / "assets")
+        if failures:
+            raise RuntimeError(f"asset build failed: {failures}")
+    return path
 
 
 def main() -> None:

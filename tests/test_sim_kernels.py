@@ -256,3 +256,23 @@ def test_goal_tokens_equal_flattened_encodings():
     masked, full = G.goal_tokens(res, masks, off)
     torch.testing.assert_close(masked, G.flatten_goals(G.encode_residual(res, masks, off)))
     torch.testing.assert_close(full, G.flatten_goals(G.encode_residual(res, G.task_masks("full", masks), off)))
+
+
+def test_missing_hand_contact_is_judged_per_hand():
+    """Bodies: 0 L_Wrist, 1 L_Index3, 2 R_Wrist, 3 R_Index3, 4 Pelvis.  The reference has the left index finger and
+    the right wrist in contact."""
+    from interprior.sim.env import hand_groups
+
+    names = ["L_Wrist", "L_Index3", "R_Wrist", "R_Index3", "Pelvis"]
+    groups = hand_groups(names, {"L_Wrist", "L_Index3", "R_Wrist", "R_Index3"})
+    assert groups.tolist() == [[True, True, False, False, False], [False, False, True, True, False]]
+    labels = torch.tensor([[0, 1, 1, -1, 0]] * 4, dtype=torch.float32)
+    sim = torch.tensor([[1, 0, 0, 1, 0],  # each hand touches with another body than the labelled one: fine
+                        [1, 1, 0, 0, 0],  # right hand touches nothing: missing
+                        [0, 0, 0, 0, 1],  # only the pelvis touches: missing
+                        [0, 1, 1, 0, 0]], dtype=torch.float32)
+    assert T.missing_hand_contact(sim, labels, groups).tolist() == [False, True, True, False]
+    # a hand the reference does not have in contact never counts
+    assert not T.missing_hand_contact(sim, torch.zeros_like(labels), groups).any()
+    # a (B,) mask is one hand: any of its bodies touching is enough
+    assert T.missing_hand_contact(sim, labels, groups.any(0)).tolist() == [False, False, True, False]

@@ -215,11 +215,12 @@ def test_humanoid_fitted_to_the_real_reference_starts_on_it(tmp_path):
     from interprior.train.evaluate import _start_at_first_frames
     from interprior.train.expert import build_expert_env
 
-    corpus = convert_fixture(tmp_path / "table.h5", str(src.relative_to(src.parents[1])))
+    corpus = convert_fixture(tmp_path / "table.h5", str(src.relative_to(src.parents[1])), assets=False)
     err = {}
     for sk in ("reference", "mean_shape"):
         cfg = tiny_cfg(corpus, tmp_path / sk, skeleton=sk)
-        env, _, _ = build_expert_env(cfg, 2)
+        with pytest.warns(UserWarning, match="no convex decomposition"):
+            env, _, _ = build_expert_env(cfg, 2)
         assert env.scene.meta["skeleton"] == ("reference" if sk == "reference" else "default")
         env.reset()
         _start_at_first_frames(env, torch.zeros(2, dtype=torch.long))

@@ -133,7 +133,14 @@ def build_run_scene(refs: RunReferences, skeleton: str = "reference"):
     if skeleton not in SKELETONS:
         raise InputError("config", "skeleton", f"expected one of {SKELETONS}, got {skeleton!r}")
     sk = run_skeleton(refs) if skeleton == "reference" and refs.embodiment == "smplx_humanoid" else None
-    scene = build_embodiment_scene(refs.embodiment, scene_object(refs.mesh), skeleton=sk)
+    obj = scene_object(refs.mesh)
+    if getattr(obj, "hulls", None) == ():
+        import warnings
+
+        warnings.warn(f"object {refs.mesh.object_id!r} has no convex decomposition in the corpus, so it is simulated "
+                      "as its single convex hull (a concave object gets the wrong shape and mass); run "
+                      "`interprior assets build --corpus CORPUS` first", stacklevel=2)
+    scene = build_embodiment_scene(refs.embodiment, obj, skeleton=sk)
     lib = MotionLibrary.from_sequences(refs.sequences, scene, refs.dof_format)
     return scene, lib
 

@@ -89,6 +89,18 @@ def observation_and_goals(state: HoiState, goal_state: HoiState, mask_human, mas
     return {"obs": x, "goal": goal, "goal_full": full}, (res, masks)
 
 
+def hand_groups(names: list[str], hands: set[str]) -> torch.Tensor:
+    """(H, B) bool: the hand bodies grouped by side (``L_``/``left`` and ``R_``/``right`` name prefixes; a hand
+    body of neither side forms its own group)."""
+    def side(b: str) -> str:
+        low = b.lower()
+        return "L" if low.startswith(("l_", "left")) else "R" if low.startswith(("r_", "right")) else b
+
+    sides = sorted({side(b) for b in names if b in hands})
+    return torch.tensor([[b in hands and side(b) == s for b in names] for s in sides], dtype=torch.bool).reshape(
+        len(sides), len(names))
+
+
 def _maybe_compile(fn, enabled: bool):
     """``torch.compile(fn)`` when asked and available, else ``fn``.  Measured on the 2-core CPU box: compiling
     :func:`observation_and_goals` gives 47-51 vs 56-98 us/env (N = 1024, 52 bodies, noisy shared machine) after a
@@ -117,6 +129,7 @@ class HoiVecEnv:
         hands = set(scene.meta.get("hand_bodies") or [b for b in names if "hand" in b.lower() or "wrist" in b.lower()
                                                        or any(f in b for f in ("Index", "Middle", "Ring", "Pinky", "Thumb"))])
         self.hand_mask = torch.tensor([b in hands for b in names])
+        self.hand_groups = hand_groups(names, hands)  # (H, B): one row per hand, for the contact termination
         keys = set(scene.meta.get("key_bodies") or names)
         self.key_mask = torch.tensor([b in keys for b in names])
         tips = cfg.hand_fingertips if cfg.hand_fingertips is not None else (
@@ -242,7 +255,7 @@ class HoiVecEnv:
 
     def _rewards(self, state: HoiState, ctrl_torque, qvel) -> tuple[torch.Tensor, dict, dict]:
         ref, labels = self.reference(0)
-        term, self.missing = compute_terminations(state, ref, labels, self.hand_mask, self.key_mask, self.missing,
+        term, self.missing = compute_terminations(state, ref, labels, self.hand_groups, self.key_mask, self.missing,
                                                   self.cfg.termination)
         r_energy = RW.energy_reward(ctrl_torque, qvel, self.cfg.tracking.energy)
         r_hand = self._hand_reward(state)

@@ -173,10 +173,6 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
         obj.add_to_spec(spec, OBJECT_BODY, cfg)
         sdf = sdf if sdf is not None else obj.sdf_grid()
         name = obj.name
-    elif obj is not None and hasattr(obj, "add_to_spec"):  # e.g. interprior.sim.mesh_object.MeshObject
-        obj.add_to_spec(spec, OBJECT_BODY, cfg)
-        sdf = sdf if sdf is not None else obj.sdf_grid()
-        name = getattr(obj, "name", "object")
     elif obj is not None:
         from interprior.assets_pipeline import add_object_body
 

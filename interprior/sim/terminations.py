@@ -2,7 +2,7 @@
 
 InterMimic ends an episode when (``docs/field-notes.md`` §1.2): the mean key-body position error exceeds
 0.5 m, the object position error exceeds 0.5 m, the interaction-graph ratio exceeds 2, a hand contact the
-reference asks for is missing for more than 10 frames, or the human falls (root height below 0.15 m).  All
+reference asks for is missing for more than 10 frames (judged per hand), or the human falls (root height below 0.15 m).  All
 thresholds live in :class:`TerminationConfig`; every kernel is batched over envs ``(N,)``.
 """
 
@@ -25,14 +25,28 @@ class TerminationConfig:
     enabled: tuple[str, ...] = ("fall", "body", "object", "interaction", "hand_contact")
 
 
+def missing_hand_contact(sim_contact: torch.Tensor, ref_contact_labels: torch.Tensor, hands: torch.Tensor) -> torch.Tensor:
+    """(N,) bool: some hand that the reference has in contact (any of its bodies labelled 1) touches the object with
+    none of its bodies in simulation.  Judged per hand, not per body: which finger segment touches depends on the
+    collision geometry (primitives here, the SMPL-X mesh for the labels), the grasp does not.
+
+    sim_contact: (N, B) {0, 1} body-object contact flags. ref_contact_labels: (N, B) in {-1, 0, 1}. hands: (H, B)
+    bool, the bodies of each hand (a (B,) mask is one hand)."""
+    hands = hands.reshape(-1, hands.shape[-1])
+    want = ((ref_contact_labels > 0).unsqueeze(-2) & hands).any(-1)  # (N, H)
+    have = ((sim_contact > 0.5).unsqueeze(-2) & hands).any(-1)
+    return (want & ~have).any(-1)
+
+
 def compute_terminations(sim: HoiState, ref: HoiState, ref_contact_labels: torch.Tensor, hand_mask: torch.Tensor,
                          key_body_mask: torch.Tensor, missing_counter: torch.Tensor,
                          cfg: TerminationConfig = TerminationConfig()) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
     """Evaluate every criterion for a batch.
 
     Args:
-      sim, ref: world-frame states (N,). ref_contact_labels: (N, B) in {-1, 0, 1}. hand_mask, key_body_mask: (B,)
-      bool. missing_counter: (N,) int, consecutive frames with a reference hand contact missing in simulation.
+      sim, ref: world-frame states (N,). ref_contact_labels: (N, B) in {-1, 0, 1}. hand_mask: (H, B) bool, the
+      bodies of each hand (see :func:`missing_hand_contact`; (B,) = one hand). key_body_mask: (B,) bool.
+      missing_counter: (N,) int, consecutive frames with a reference hand contact missing in simulation.
     Returns:
       (dict of (N,) bool: fall, body, object, interaction, hand_contact and ``any`` over the enabled ones;
        the updated missing_counter (N,) int).
@@ -43,8 +57,7 @@ def compute_terminations(sim: HoiState, ref: HoiState, ref_contact_labels: torch
     ref_in_contact = (ref_contact_labels > 0).any(-1)
     d_sim = vec_norm(sim.body_obj_vec).mean(-1)
     d_ref = vec_norm(ref.body_obj_vec).mean(-1).clamp_min(1e-3)
-    want = (ref_contact_labels > 0) & hand_mask
-    missing = (want & (sim.contact < 0.5)).any(-1)
+    missing = missing_hand_contact(sim.contact, ref_contact_labels, hand_mask)
     counter = torch.where(missing, missing_counter + 1, torch.zeros_like(missing_counter))
     out = {
         "fall": sim.body_pos[..., 0, 2] < cfg.fall_height,
