@@ -30,8 +30,8 @@ def test_table_b_defaults():
     assert g1.dynamics.friction == (1.0, 3.0) and g1.dynamics.kp_scale == (0.8, 1.2)  # Table D
 
 
-@pytest.mark.parametrize("envs, n_mb, mb", [(4096, 8, 16384), (512, 1, 16384), (64, 1, 2048), (1000, 2, 16000),
-                                            (3, 1, 96)])
+@pytest.mark.parametrize("envs, n_mb, mb", [(4096, 8, 16384), (8192, 16, 16384), (512, 8, 2048), (64, 8, 256),
+                                            (1000, 8, 4000), (16, 2, 256), (3, 1, 96)])
 def test_minibatch_scales_with_envs(envs, n_mb, mb):
     cfg = ExpertConfig().resolve(envs)
     assert cfg.ppo.num_mini_batches == n_mb and cfg.ppo.minibatch_size == mb

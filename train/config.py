@@ -6,9 +6,12 @@ the number of environments actually run and returns the **resolved** config that
 (``config.json``):
 
 * Table B's minibatch of 16,384 samples assumes thousands of environments (InterMimic: 4,096 x horizon 32 =
-  131,072 samples = 8 minibatches).  With fewer environments the rollout batch ``num_envs * horizon`` shrinks, so
-  the number of minibatches becomes ``ceil(batch / 16384)`` (>= 1) and the minibatch ``batch // that``; every
-  other Table B value (gamma, lambda, lr, loss weights, horizon, episode length) is kept.
+  131,072 samples = 8 minibatches, i.e. 8 gradient steps per epoch).  With fewer environments the rollout batch
+  ``num_envs * horizon`` shrinks; the run keeps those 8 gradient steps per epoch (``min_minibatches``) as long as
+  a minibatch keeps ``min_minibatch_size`` = 256 samples, so the number of minibatches is
+  ``max(ceil(batch / 16384), min(8, batch // 256), 1)`` and the minibatch ``batch // that``.  (Shrinking to one
+  minibatch instead left a 64-env run with 2 gradient steps per iteration and no measurable learning in 12 min.)
+  Every other Table B value (gamma, lambda, lr, loss weights, horizon, episode length) is kept.
 
 Overrides come from a JSON file (``--config FILE``, nested dicts mirroring the dataclasses) or
 :func:`apply_overrides` in code; unknown keys are an error naming the key.
@@ -47,7 +50,9 @@ class PPOConfig:
     max_grad_norm: float = 1.0
     use_clipped_value_loss: bool = True
     bf16: bool = True  # bf16 autocast for rollout inference and updates (AMX CPUs, measurements.md §5)
-    num_mini_batches: int = 0  # resolved: rollout batch // minibatch_size
+    min_minibatches: int = 8  # gradient steps per epoch kept with fewer envs (Table B: 131,072 / 16,384)
+    min_minibatch_size: int = 256  # samples; below this fewer minibatches are used
+    num_mini_batches: int = 0  # resolved (module doc)
 
 
 @dataclass
@@ -92,7 +97,8 @@ class ExpertConfig:
             raise InputError("config", "num_envs/ppo.horizon", "must be >= 1")
         batch = cfg.num_envs * cfg.ppo.horizon
         mb = max(1, min(int(self.ppo.minibatch_size), batch))
-        cfg.ppo.num_mini_batches = max(1, math.ceil(batch / mb))
+        keep = min(int(self.ppo.min_minibatches), batch // max(1, int(self.ppo.min_minibatch_size)))
+        cfg.ppo.num_mini_batches = max(1, math.ceil(batch / mb), keep)
         cfg.ppo.minibatch_size = batch // cfg.ppo.num_mini_batches
         return cfg
 

@@ -145,7 +145,7 @@ def merge_references(paths: Sequence[str | Path], out: str | Path, progress: boo
     mesh hash or vertices); a sequence id present in two inputs is an error naming both files.  Datasets are
     copied chunk by chunk without recompression.  All inputs must share one ``fps``.
     """
-    from interprior.reference.io import HIDDEN_PREFIX, open_h5_checked, write_root_attrs
+    from interprior.reference.io import CREATE_KWARGS, HIDDEN_PREFIX, open_h5_checked, write_root_attrs
 
     paths = [Path(p) for p in paths]
     if not paths:
@@ -153,7 +153,7 @@ def merge_references(paths: Sequence[str | Path], out: str | Path, progress: boo
     out = Path(out)
     seen: dict[str, Path] = {}
     with atomic_path(out, suffix=".h5.tmp") as tmp:
-        with h5py.File(tmp, "w") as dst:
+        with h5py.File(tmp, "w", **CREATE_KWARGS) as dst:
             fps = compression = None
             for g in ("embodiments", "objects", "sequences"):
                 dst.create_group(g)

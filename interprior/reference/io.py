@@ -28,6 +28,7 @@ from interprior.errors import InputError
 from interprior.reference import schema as S
 from interprior.reference.layout import (  # noqa: F401  (re-exported: the public io namespace)
     CHUNK_FRAMES,
+    CREATE_KWARGS,
     COMPRESSIONS,
     DEFAULT_COMPRESSION,
     HIDDEN_PREFIX,
@@ -78,7 +79,7 @@ class ReferenceWriter:
     def __enter__(self) -> ReferenceWriter:
         self._ctx = atomic_path(self.path, suffix=".h5.tmp")
         tmp = self._ctx.__enter__()
-        self._h5 = h5py.File(tmp, "w")
+        self._h5 = h5py.File(tmp, "w", **CREATE_KWARGS)
         write_root_attrs(self._h5, self.fps, self.compression, self.attrs)
         for g in ("embodiments", "objects", "sequences"):
             self._h5.create_group(g)
