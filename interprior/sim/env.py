@@ -18,6 +18,7 @@ Reward modes: ``expert`` (Sec. 3.2), ``post_training`` (Sec. 3.4), ``getup`` (D.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import asdict, dataclass, field
 
@@ -29,7 +30,7 @@ from interprior.sim import goals as G
 from interprior.sim import rewards as RW
 from interprior.sim.backend import make_backend
 from interprior.sim.control import ActionMap
-from interprior.sim.observations import compute_observation, flatten_observation
+from interprior.sim.observations import observation_vector
 from interprior.sim.perturbations import (
     DynamicsRandomization,
     ImpulseConfig,
@@ -76,16 +77,23 @@ SMPLX_FINGERTIPS = {"L": ("L_Thumb3", "L_Index3", "L_Middle3", "L_Ring3", "L_Pin
 
 
 def observation_and_goals(state: HoiState, goal_state: HoiState, mask_human, mask_interaction, mask_object,
-                          offsets: torch.Tensor, task: str):
+                          offsets: torch.Tensor, task: str, goal_index: torch.Tensor | None = None, fused: bool = False):
     """Pure kernel of one env step's policy input: x_t, masked goals (``task``) and fully revealed goals.
 
+    ``goal_state``: world-frame goal states (N, G); or, with ``goal_index`` (N, G) int64, the reference library
+    (leading dim F frames) whose frames ``goal_index`` are the goals (no gathered copy on the fused path).
+    ``fused``: one-pass numba kernels where they apply (CPU float32, :mod:`interprior.sim._fused_numba`, tested
+    equal to the torch kernels); else the torch reference kernels.
     Returns ({"obs": (N, Dx), "goal": (N, G, F), "goal_full": (N, G, F)}, (goal residual dict, task masks)).
     """
-    x = flatten_observation(compute_observation(state))
+    x = observation_vector(state, fused)
+    if goal_index is None:  # pre-gathered goals: a library of N * G frames
+        goal_index = torch.arange(offsets.numel(), device=offsets.device).view(offsets.shape)
+        goal_state = goal_state.map(lambda t: t.flatten(0, 1))
     base = G.GoalMasks(mask_human, mask_interaction, mask_object)
-    masks = G.task_masks(task, base, goal_state.contact[:, -1] > 0.5)
-    res = G.goal_residual(goal_state, state)
-    goal, full = G.goal_tokens(res, masks, offsets)
+    contact_goal = goal_state.contact[goal_index[:, -1]] > 0.5 if task == "contact" else None
+    masks = G.task_masks(task, base, contact_goal)
+    goal, full, res = G.library_goal_tokens(state, goal_state, goal_index, masks, offsets, fused)
     return {"obs": x, "goal": goal, "goal_full": full}, (res, masks)
 
 
@@ -102,16 +110,19 @@ def hand_groups(names: list[str], hands: set[str]) -> torch.Tensor:
 
 
 def _maybe_compile(fn, enabled: bool):
-    """``torch.compile(fn)`` when asked and available, else ``fn``.  Measured on the 2-core CPU box: compiling
-    :func:`observation_and_goals` gives 47-51 vs 56-98 us/env (N = 1024, 52 bodies, noisy shared machine) after a
-    30 s compile, so it is off by default."""
+    """The step kernel: ``torch.compile`` of the torch path of ``fn`` when asked and available, else ``fn`` with
+    the fused numba kernels (which fall back to torch per call where they do not apply: GPU, no numba).
+
+    Measured on the 2-core CPU box (N = 1024, 52 bodies): compiling :func:`observation_and_goals` gave 47-51 vs
+    56-98 us/env eager torch after a 30 s compile; the fused numba kernels are several times faster than both
+    (``benchmarks/bench_sim.py``), so compiling is off by default."""
     if not enabled:
-        return fn
+        return functools.partial(fn, fused=True)
     try:
-        return torch.compile(fn, dynamic=False)
+        return torch.compile(functools.partial(fn, fused=False), dynamic=False)
     except Exception as exc:  # pragma: no cover - depends on the toolchain
         warnings.warn(f"torch.compile unavailable ({exc}); using eager kernels", stacklevel=2)
-        return fn
+        return functools.partial(fn, fused=True)
 
 
 class HoiVecEnv:
@@ -224,10 +235,10 @@ class HoiVecEnv:
 
     def _observe(self, state: HoiState) -> dict[str, torch.Tensor]:
         offsets = G.goal_offsets(self.L, self.cfg.short_offsets)
-        goal_state, goal_labels = self.reference(offsets)
-        obs, self._goal_enc = self._kernel(state, goal_state, self.masks.human, self.masks.interaction,
-                                           self.masks.object, offsets, self.cfg.task)
-        self._goal_labels = goal_labels
+        index = self.lib.global_index(self.seq[:, None].expand_as(offsets), self.t[:, None] + offsets)  # (N, G)
+        obs, self._goal_enc = self._kernel(state, self.lib.state, self.masks.human, self.masks.interaction,
+                                           self.masks.object, offsets, self.cfg.task, goal_index=index)
+        self._goal_labels = self.lib.labels[index]
         return obs
 
     def reset(self, seed: int | None = None):

@@ -12,17 +12,21 @@
   map for rotations, all expressed in x_t's root-centric heading frame (see :mod:`interprior.sim.observations`).
 
 Goal tensors carry a goal axis ``G = len(K) + 1`` (the short offsets in order, then L).  All kernels are batched
-over ``(N, G, B)`` with no Python loop over environments or bodies.
+over ``(N, G, B)`` with no Python loop over environments or bodies.  :func:`library_goal_tokens` (what the env
+calls) runs the fused numba kernel on the CPU (:mod:`interprior.sim._fused_numba`: gathers the goal frames from
+the reference library and writes both token sets in one pass); :func:`goal_residual` + :func:`goal_tokens` are
+the reference implementation and the fallback (tested equal).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+import numpy as np
 import torch
 
 from interprior.geometry import rotations as R
-from interprior.sim.observations import heading_cos_sin, heading_rotate
+from interprior.sim.observations import fused_kernels, heading_cos_sin, heading_rotate, state_arrays
 from interprior.sim.state import HoiState
 
 SHORT_OFFSETS: tuple[int, ...] = (1, 2, 4, 16)
@@ -221,6 +225,44 @@ def goal_tokens(d: dict[str, torch.Tensor], masks: GoalMasks, offsets: torch.Ten
                       mi.repeat_interleave(INTERACTION_FEATURES, dim=-1), mh, mo[..., None], mi,
                       torch.ones(n, g, 1, dtype=dt)], dim=-1)
     return full * mask, full
+
+
+def token_residual(full: torch.Tensor, num_bodies: int) -> dict[str, torch.Tensor]:
+    """The residual dict of :func:`goal_residual` as views into fully revealed tokens ``full`` (N, G, 19 B + 14)."""
+    b = num_bodies
+    return {"human": full[..., :12 * b].unflatten(-1, (b, HUMAN_FEATURES)),
+            "object": full[..., 12 * b:12 * b + OBJECT_FEATURES],
+            "interaction": full[..., 12 * b + 12:17 * b + 12].unflatten(-1, (b, INTERACTION_FEATURES))}
+
+
+def library_goal_tokens(current: HoiState, library: HoiState, index: torch.Tensor, masks: GoalMasks,
+                        offsets: torch.Tensor, fused: bool = True):
+    """Goal tokens of the reference frames ``index`` (N, G) int64 of ``library`` (world-frame states, leading dim
+    F frames) relative to ``current`` (N,): ``(goal, full, residual)`` with goal / full (N, G, 19 B + 14) masked by
+    ``masks`` / fully revealed (:func:`goal_tokens`) and ``residual`` the :func:`goal_residual` dict (views into
+    ``full`` on the fused path).  ``offsets`` (N, G) frames.
+
+    ``fused`` (default) runs the one-pass numba kernel where it applies (numba installed, float32 CPU tensors
+    without grad); else gathers ``library.index(index)`` and runs the torch kernels (the reference).
+    """
+    k = fused_kernels() if fused else None
+    cur = state_arrays(current) if k is not None else None
+    lib = state_arrays(library) if cur is not None else None
+    if lib is None or index.device.type != "cpu":
+        res = goal_residual(library.index(index), current)
+        goal, full = goal_tokens(res, masks, offsets)
+        return goal, full, res
+    n, g = index.shape
+    nb, frames = cur[0].shape[1], lib[0].shape[0]
+    if n and (int(index.min()) < 0 or int(index.max()) >= frames):  # the kernel does not bounds-check
+        raise IndexError(f"goal frame index out of range [0, {frames})")
+    goal = torch.empty(n, g, 19 * nb + 14, dtype=torch.float32)
+    full = torch.empty(n, g, 19 * nb + 14, dtype=torch.float32)
+    as_np = lambda t, dt: np.ascontiguousarray(t.numpy(), dtype=dt)  # noqa: E731
+    k.goal_kernel(*cur, *lib, as_np(index, np.int64), as_np(masks.human, np.bool_),
+                  as_np(masks.interaction, np.bool_), as_np(masks.object, np.bool_), as_np(offsets, np.int64),
+                  goal.numpy(), full.numpy())
+    return goal, full, token_residual(full, nb)
 
 
 def masked_goal_distance(goal_obs: dict[str, torch.Tensor], goal_index: int = -1) -> torch.Tensor:

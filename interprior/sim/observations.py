@@ -11,11 +11,18 @@ human term and of ``D_t`` / ``C_t``; ``D_t`` is the heading-frame vector from th
 surface point (``B x 3``, as the paper's ``D_t in R^{39x3}`` for G1) plus its signed distance, and ``C_t`` the
 body-object contact flag from MuJoCo contacts (not the floor).
 
-Everything is vectorised over ``(N, B)``: no Python loop over environments or bodies.
+Everything is vectorised over ``(N, B)``: no Python loop over environments or bodies.  On the CPU,
+:func:`observation_vector` runs the fused numba kernel (:mod:`interprior.sim._fused_numba`, one pass writing the
+flat x_t rows) when numba is installed; :func:`compute_observation` + :func:`flatten_observation` are the
+reference implementation and the fallback (GPU tensors, autograd, float64, no numba; tested equal).
 """
 
 from __future__ import annotations
 
+import os
+from dataclasses import fields
+
+import numpy as np
 import torch
 
 from interprior.geometry import rotations as R
@@ -121,8 +128,57 @@ def compute_observation(state: HoiState) -> dict[str, torch.Tensor]:
     }
 
 
+# ------------------------------------------------------------------------------------ fused CPU path
+_FUSED = None
+
+
+def fused_kernels():
+    """The compiled kernel module :mod:`interprior.sim._fused_numba`, or None where numba is missing or the
+    environment variable ``INTERPRIOR_SIM_FUSED=0`` turns the fused path off (the torch kernels run then)."""
+    global _FUSED
+    if _FUSED is None:
+        _FUSED = False
+        if os.environ.get("INTERPRIOR_SIM_FUSED", "1") != "0":
+            try:
+                from interprior.sim import _fused_numba as mod
+
+                _FUSED = mod
+            except ImportError:  # numba not installed
+                pass
+    return _FUSED or None
+
+
+def state_arrays(state: HoiState) -> tuple[np.ndarray, ...] | None:
+    """The fields of ``state`` as C-contiguous float32 numpy arrays (zero-copy where they already are), in
+    :class:`HoiState` field order (what the fused kernels take); None if any is not a float32 CPU tensor without grad
+    (the fused kernels then do not apply)."""
+    out = []
+    for f in fields(HoiState):
+        t = getattr(state, f.name)
+        if t.dtype != torch.float32 or t.device.type != "cpu" or t.requires_grad:
+            return None
+        out.append(np.ascontiguousarray(t.numpy()))
+    return tuple(out)
+
+
+def observation_vector(state: HoiState, fused: bool = True) -> torch.Tensor:
+    """Flat x_t ``(N, observation_size(B))`` of world-frame states with leading dim (N,), :data:`OBS_LAYOUT` order.
+
+    ``fused`` (default) uses the one-pass numba kernel when it applies (numba installed, float32 CPU tensors
+    without grad, one leading dim); otherwise, and as the reference, ``flatten_observation(compute_observation(s))``.
+    """
+    k = fused_kernels() if fused and state.obj_pos.ndim == 2 else None
+    arrs = state_arrays(state) if k is not None else None
+    if arrs is None:
+        return flatten_observation(compute_observation(state))
+    n, nb = arrs[0].shape[:2]
+    out = torch.empty(n, 20 * nb + 15, dtype=torch.float32)
+    k.observation_kernel(*arrs, out.numpy())
+    return out
+
+
 def observation_size(num_bodies: int) -> int:
-    """Length of the flattened observation for ``num_bodies`` bodies (52 -> 1069, 39 -> 804)."""
+    """Length of the flattened observation for ``num_bodies`` bodies (52 -> 1055, 39 -> 795)."""
     n = 0
     for shape in OBS_LAYOUT.values():
         k = 1

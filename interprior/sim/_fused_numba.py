@@ -1,0 +1,211 @@
+"""Fused one-pass numba kernels behind the sim's x_t observation and goal tokens (CPU, float32).
+
+Each kernel walks (env, goal, body) once and writes straight into preallocated output rows, instead of the
+~60 intermediate (N, G, B, .) tensors of the eager torch code.  The torch functions stay the reference
+implementation and the fallback (GPU tensors, no numba, other dtypes): every kernel here must equal them
+(``tests/test_sim_fused.py`` compares both on random states for all task masks).  To follow the torch rounding
+closely all arithmetic is float32 in the torch expression order (constants below are float32; a Python float
+literal would promote the expression to float64); no fastmath, so no FMA contraction.
+
+Layouts (``B`` bodies, ``G`` goals):
+  * x_t row (20 B + 15,): :data:`interprior.sim.observations.OBS_LAYOUT` order.
+  * goal token (19 B + 14,): :func:`interprior.sim.goals.flatten_goals` order
+    ``[human B x 12 | object 12 | interaction B x 5 | mask_human B | mask_object 1 | mask_interaction B | offset 1]``.
+
+State arrays come in :class:`interprior.sim.state.HoiState` field order (``observations.state_arrays``).
+Imported lazily (:func:`interprior.sim.observations.fused_kernels`); quaternions are wxyz.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_F0 = np.float32(0.0)
+_F1 = np.float32(1.0)
+_F2 = np.float32(2.0)
+_EPS_VN = np.float32(1e-7)
+_EPS_W = np.float32(1e-12)
+
+
+@numba.njit(inline="always")
+def _rotate(w, x, y, z, vx, vy, vz):  # pragma: no cover - compiled
+    """``rotations.quat_rotate``: v + w t + u x t with t = 2 u x v (u = (x, y, z))."""
+    tx = _F2 * (y * vz - z * vy)
+    ty = _F2 * (z * vx - x * vz)
+    tz = _F2 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
+@numba.njit(inline="always")
+def _heading(w, x, y, z):  # pragma: no cover - compiled
+    """cos and sin of ``rotations.heading_angle`` (yaw of the rotated +x axis)."""
+    yaw = math.atan2(_F2 * (x * y + w * z), _F1 - _F2 * (y * y + z * z))
+    return math.cos(yaw), math.sin(yaw)
+
+
+@numba.njit(inline="always")
+def _log_rel(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
+    """``quat_to_axis_angle(quat_mul(a, quat_conjugate(b)))`` (axis * angle, rad, angle in [0, pi])."""
+    bx, by, bz = -bx, -by, -bz
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    if w < _F0:
+        w, x, y, z = -w, -x, -y, -z
+    vn = math.sqrt(x * x + y * y + z * z)
+    if vn < _EPS_VN:
+        s = _F2 / max(w, _EPS_W)
+    else:
+        s = _F2 * math.atan2(vn, w) / vn
+    return x * s, y * s, z * s
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def observation_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc, out):  # pragma: no cover - compiled
+    """x_t (paper Sec. 3.1) of N world-frame states into ``out`` (N, 20 B + 15) float32.
+
+    Inputs (float32, C-contiguous): bp, bl, ba, bv (N, B, 3) body positions m / velocities m/s, rad/s / nearest
+    object vectors m; bq (N, B, 4) wxyz; op, ol, oa (N, 3); oq (N, 4); bd, bc (N, B) signed distance m, contact.
+    Output as :func:`interprior.sim.observations.compute_observation` flattened: heading frame of body 0.
+    """
+    n_env, nb = bp.shape[0], bp.shape[1]
+    o_rot, o_lin, o_ang, o_obj = 3 * nb, 9 * nb, 12 * nb, 15 * nb
+    o_vec, o_dist, o_con = 15 * nb + 15, 18 * nb + 15, 19 * nb + 15
+    for n in range(n_env):
+        row = out[n]
+        c, s = _heading(bq[n, 0, 0], bq[n, 0, 1], bq[n, 0, 2], bq[n, 0, 3])
+        rx, ry = bp[n, 0, 0], bp[n, 0, 1]
+        for b in range(nb):
+            x, y, z = bp[n, b, 0] - rx, bp[n, b, 1] - ry, bp[n, b, 2] - _F0
+            row[3 * b] = c * x + s * y
+            row[3 * b + 1] = c * y - s * x
+            row[3 * b + 2] = z
+            w, qx, qy, qz = bq[n, b, 0], bq[n, b, 1], bq[n, b, 2], bq[n, b, 3]
+            x, y, z = _rotate(w, qx, qy, qz, _F1, _F0, _F0)
+            k = o_rot + 6 * b
+            row[k] = c * x + s * y
+            row[k + 1] = c * y - s * x
+            row[k + 2] = z
+            x, y, z = _rotate(w, qx, qy, qz, _F0, _F0, _F1)
+            row[k + 3] = c * x + s * y
+            row[k + 4] = c * y - s * x
+            row[k + 5] = z
+            x, y = bl[n, b, 0], bl[n, b, 1]
+            row[o_lin + 3 * b] = c * x + s * y
+            row[o_lin + 3 * b + 1] = c * y - s * x
+            row[o_lin + 3 * b + 2] = bl[n, b, 2]
+            x, y = ba[n, b, 0], ba[n, b, 1]
+            row[o_ang + 3 * b] = c * x + s * y
+            row[o_ang + 3 * b + 1] = c * y - s * x
+            row[o_ang + 3 * b + 2] = ba[n, b, 2]
+            x, y = bv[n, b, 0], bv[n, b, 1]
+            row[o_vec + 3 * b] = c * x + s * y
+            row[o_vec + 3 * b + 1] = c * y - s * x
+            row[o_vec + 3 * b + 2] = bv[n, b, 2]
+            row[o_dist + b] = bd[n, b]
+            row[o_con + b] = bc[n, b]
+        x, y = op[n, 0] - rx, op[n, 1] - ry
+        row[o_obj] = c * x + s * y
+        row[o_obj + 1] = c * y - s * x
+        row[o_obj + 2] = op[n, 2] - _F0
+        w, qx, qy, qz = oq[n, 0], oq[n, 1], oq[n, 2], oq[n, 3]
+        x, y, z = _rotate(w, qx, qy, qz, _F1, _F0, _F0)
+        row[o_obj + 3] = c * x + s * y
+        row[o_obj + 4] = c * y - s * x
+        row[o_obj + 5] = z
+        x, y, z = _rotate(w, qx, qy, qz, _F0, _F0, _F1)
+        row[o_obj + 6] = c * x + s * y
+        row[o_obj + 7] = c * y - s * x
+        row[o_obj + 8] = z
+        x, y = ol[n, 0], ol[n, 1]
+        row[o_obj + 9] = c * x + s * y
+        row[o_obj + 10] = c * y - s * x
+        row[o_obj + 11] = ol[n, 2]
+        x, y = oa[n, 0], oa[n, 1]
+        row[o_obj + 12] = c * x + s * y
+        row[o_obj + 13] = c * y - s * x
+        row[o_obj + 14] = oa[n, 2]
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
+                rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
+                index, mask_h, mask_i, mask_o, offsets, goal, full):  # pragma: no cover - compiled
+    """Masked and full goal tokens (N, G, 19 B + 14) float32, gathering the goal frames from a reference library.
+
+    Current state: as :func:`observation_kernel` (N, ...).  Library (prefix ``r``): the same fields with leading dim
+    F (frames).  ``index`` (N, G) int64 frame of each goal; masks (N, G, B), (N, G, B), (N, G) bool (True =
+    revealed); ``offsets`` (N, G) int64 frames.  Equal to ``goal_tokens(goal_residual(lib[index], cur), masks,
+    offsets)``: residuals Delta(y_goal, x_t) (differences; log map of q_goal q_cur^-1) in x_t's heading frame.
+    """
+    n_env, n_goal, nb = index.shape[0], index.shape[1], bp.shape[1]
+    o_obj, o_int = 12 * nb, 12 * nb + 12
+    o_mh, o_mo, o_mi, o_off = 17 * nb + 12, 18 * nb + 12, 18 * nb + 13, 19 * nb + 13
+    for n in range(n_env):
+        c, s = _heading(bq[n, 0, 0], bq[n, 0, 1], bq[n, 0, 2], bq[n, 0, 3])
+        for g in range(n_goal):
+            f = index[n, g]
+            fr = full[n, g]
+            mr = goal[n, g]
+            for b in range(nb):
+                m = _F1 if mask_h[n, g, b] else _F0
+                k = 12 * b
+                x, y = rbp[f, b, 0] - bp[n, b, 0], rbp[f, b, 1] - bp[n, b, 1]
+                z = rbp[f, b, 2] - bp[n, b, 2]
+                u, v = c * x + s * y, c * y - s * x
+                fr[k], fr[k + 1], fr[k + 2] = u, v, z
+                mr[k], mr[k + 1], mr[k + 2] = u * m, v * m, z * m
+                x, y, z = _log_rel(rbq[f, b, 0], rbq[f, b, 1], rbq[f, b, 2], rbq[f, b, 3],
+                                   bq[n, b, 0], bq[n, b, 1], bq[n, b, 2], bq[n, b, 3])
+                u, v = c * x + s * y, c * y - s * x
+                fr[k + 3], fr[k + 4], fr[k + 5] = u, v, z
+                mr[k + 3], mr[k + 4], mr[k + 5] = u * m, v * m, z * m
+                x, y = rbl[f, b, 0] - bl[n, b, 0], rbl[f, b, 1] - bl[n, b, 1]
+                z = rbl[f, b, 2] - bl[n, b, 2]
+                u, v = c * x + s * y, c * y - s * x
+                fr[k + 6], fr[k + 7], fr[k + 8] = u, v, z
+                mr[k + 6], mr[k + 7], mr[k + 8] = u * m, v * m, z * m
+                x, y = rba[f, b, 0] - ba[n, b, 0], rba[f, b, 1] - ba[n, b, 1]
+                z = rba[f, b, 2] - ba[n, b, 2]
+                u, v = c * x + s * y, c * y - s * x
+                fr[k + 9], fr[k + 10], fr[k + 11] = u, v, z
+                mr[k + 9], mr[k + 10], mr[k + 11] = u * m, v * m, z * m
+                fr[o_mh + b] = _F1
+                mr[o_mh + b] = m
+                mi = _F1 if mask_i[n, g, b] else _F0
+                k = o_int + 5 * b
+                x, y = rbv[f, b, 0] - bv[n, b, 0], rbv[f, b, 1] - bv[n, b, 1]
+                z = rbv[f, b, 2] - bv[n, b, 2]
+                u, v = c * x + s * y, c * y - s * x
+                d, e = rbd[f, b] - bd[n, b], rbc[f, b] - bc[n, b]
+                fr[k], fr[k + 1], fr[k + 2], fr[k + 3], fr[k + 4] = u, v, z, d, e
+                mr[k], mr[k + 1], mr[k + 2], mr[k + 3], mr[k + 4] = u * mi, v * mi, z * mi, d * mi, e * mi
+                fr[o_mi + b] = _F1
+                mr[o_mi + b] = mi
+            m = _F1 if mask_o[n, g] else _F0
+            x, y, z = rop[f, 0] - op[n, 0], rop[f, 1] - op[n, 1], rop[f, 2] - op[n, 2]
+            u, v = c * x + s * y, c * y - s * x
+            fr[o_obj], fr[o_obj + 1], fr[o_obj + 2] = u, v, z
+            mr[o_obj], mr[o_obj + 1], mr[o_obj + 2] = u * m, v * m, z * m
+            x, y, z = _log_rel(roq[f, 0], roq[f, 1], roq[f, 2], roq[f, 3], oq[n, 0], oq[n, 1], oq[n, 2], oq[n, 3])
+            u, v = c * x + s * y, c * y - s * x
+            fr[o_obj + 3], fr[o_obj + 4], fr[o_obj + 5] = u, v, z
+            mr[o_obj + 3], mr[o_obj + 4], mr[o_obj + 5] = u * m, v * m, z * m
+            x, y, z = rol[f, 0] - ol[n, 0], rol[f, 1] - ol[n, 1], rol[f, 2] - ol[n, 2]
+            u, v = c * x + s * y, c * y - s * x
+            fr[o_obj + 6], fr[o_obj + 7], fr[o_obj + 8] = u, v, z
+            mr[o_obj + 6], mr[o_obj + 7], mr[o_obj + 8] = u * m, v * m, z * m
+            x, y, z = roa[f, 0] - oa[n, 0], roa[f, 1] - oa[n, 1], roa[f, 2] - oa[n, 2]
+            u, v = c * x + s * y, c * y - s * x
+            fr[o_obj + 9], fr[o_obj + 10], fr[o_obj + 11] = u, v, z
+            mr[o_obj + 9], mr[o_obj + 10], mr[o_obj + 11] = u * m, v * m, z * m
+            fr[o_mo] = _F1
+            mr[o_mo] = m
+            off = np.float32(offsets[n, g])
+            fr[o_off] = off
+            mr[o_off] = off
+
