@@ -20,8 +20,8 @@ from interprior.reference.schema import (
     HumanTrack,
     Sequence,
     SequenceMeta,
-    _continuous,
     object_from_poses,
+    unit_continuous,
 )
 
 from .common import EMBODIMENT
@@ -96,6 +96,9 @@ def hinge_angles_from_smpl(pose: np.ndarray, model_type: str) -> np.ndarray:
     from interprior.body_models.skeleton import TO_INTERMIMIC, yup_to_zup
 
     exp = yup_to_zup(np.asarray(pose, dtype=np.float64)[:, TO_INTERMIMIC[model_type][1:]])
+    fast = R._numba_kernels() if exp.size >= 3072 else None
+    if fast is not None:  # one compiled pass: exp map + closed-form Euler angles, no temporaries
+        return fast.axis_angle_to_euler_xyz(exp).reshape(exp.shape[0], -1)
     return euler_xyz(R.axis_angle_to_quat(exp)).reshape(exp.shape[0], -1)
 
 
@@ -150,7 +153,7 @@ def make_sequence(
     # Same definition as schema.human_from_poses (unit, sign-continuous quaternions; backward differences, frame 0
     # copies frame 1), computed in float32 — the stored precision — which makes conversion ~2.5x faster.
     pos32 = np.ascontiguousarray(body_pos, dtype=np.float32)
-    quat32 = _continuous(R.quat_normalize(np.asarray(body_quat, dtype=np.float32)))
+    quat32 = unit_continuous(np.asarray(body_quat, dtype=np.float32))
     human = HumanTrack(
         root_pos=pos32[:, 0].copy(), root_quat=quat32[:, 0].copy(), body_pos=pos32, body_quat=quat32,
         body_lin_vel=R.linear_velocity(pos32, fps), body_ang_vel=R.angular_velocity(quat32, fps),

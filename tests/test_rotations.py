@@ -140,3 +140,42 @@ def test_compiled_quat_mul_equals_numpy_path():
     q = a.astype(np.float32)
     np.testing.assert_allclose(R.quat_mul(q[:, ::-1], q), R.quat_mul(torch.from_numpy(q[:, ::-1].copy()),
                                                                       torch.from_numpy(q)).numpy(), atol=1e-6)
+
+
+def test_compiled_unit_continuous_equals_numpy_path():
+    """Normalise + hemisphere continuity in one compiled pass = ``_continuous(quat_normalize(q))``: scaled,
+    sign-flipped tracks and a zero quaternion."""
+    pytest.importorskip("numba")
+    from interprior.reference.schema import _continuous, unit_continuous
+
+    g = np.random.default_rng(7)
+    q = R.axis_angle_to_quat(np.cumsum(g.normal(scale=0.2, size=(400, 52, 3)), axis=0))
+    q *= g.uniform(0.5, 2.0, size=q.shape[:-1] + (1,))
+    q[g.random(q.shape[:2]) < 0.3] *= -1
+    q[7, 3] = 0.0
+    for dtype, tol in ((np.float64, 1e-12), (np.float32, 1e-6)):
+        qd = q.astype(dtype)
+        fast, slow = unit_continuous(qd), _continuous(R.quat_normalize(qd))
+        assert fast.dtype == dtype and fast.shape == q.shape
+        np.testing.assert_allclose(fast, slow, atol=tol)
+    out = unit_continuous(q)
+    assert np.all(np.sum(out[1:] * out[:-1], axis=-1) >= -1e-12)  # one hemisphere frame to frame
+    np.testing.assert_allclose(np.linalg.norm(out[8:], axis=-1), 1.0, atol=1e-12)
+
+
+def test_compiled_axis_angle_to_euler_equals_scipy():
+    """The fused exp map + XYZ Euler kernel against scipy (intrinsic XYZ), gimbal lock and zero rotation included."""
+    pytest.importorskip("numba")
+    from scipy.spatial.transform import Rotation
+
+    from interprior.geometry._rotations_numba import axis_angle_to_euler_xyz
+
+    g = np.random.default_rng(8)
+    aa = g.normal(scale=1.0, size=(5000, 3))
+    aa[0] = 0.0
+    aa[1] = [0.0, np.pi / 2, 0.0]  # b = 90 deg exactly: gimbal lock
+    eul = axis_angle_to_euler_xyz(aa)
+    np.testing.assert_allclose(Rotation.from_euler("XYZ", eul).as_matrix(), Rotation.from_rotvec(aa).as_matrix(),
+                               atol=1e-9)
+    np.testing.assert_allclose(eul[2:], Rotation.from_rotvec(aa[2:]).as_euler("XYZ"), atol=1e-7)
+    assert np.all(eul[0] == 0.0) and eul[1, 2] == 0.0

@@ -163,8 +163,7 @@ def human_from_poses(
     """Build a :class:`HumanTrack` from world body poses ``(T, B, 3)`` m and ``(T, B, 4)`` wxyz,
     deriving velocities by finite differences at ``fps`` (backward differences, frame 0 copies frame 1)."""
     body_pos = np.asarray(body_pos, dtype=np.float32)
-    body_quat = R.quat_normalize(np.asarray(body_quat, dtype=np.float64))
-    body_quat = _continuous(body_quat).astype(np.float32)
+    body_quat = unit_continuous(np.asarray(body_quat, dtype=np.float64)).astype(np.float32)
     return HumanTrack(
         root_pos=body_pos[:, root_index].copy(),
         root_quat=body_quat[:, root_index].copy(),
@@ -179,13 +178,24 @@ def human_from_poses(
 def object_from_poses(pos: np.ndarray, quat: np.ndarray, fps: float) -> ObjectTrack:
     """Build an :class:`ObjectTrack` from world poses ``(T, 3)`` m and ``(T, 4)`` wxyz at ``fps``."""
     pos = np.asarray(pos, dtype=np.float64)
-    quat = _continuous(R.quat_normalize(np.asarray(quat, dtype=np.float64)))
+    quat = unit_continuous(np.asarray(quat, dtype=np.float64))
     return ObjectTrack(
         pos=pos.astype(np.float32),
         quat=quat.astype(np.float32),
         lin_vel=R.linear_velocity(pos, fps).astype(np.float32),
         ang_vel=R.angular_velocity(quat, fps).astype(np.float32),
     )
+
+
+def unit_continuous(q: np.ndarray) -> np.ndarray:
+    """``_continuous(quat_normalize(q))`` for a quaternion track (T, ..., 4) wxyz; long float tracks go through the
+    compiled kernel of ``interprior.geometry._rotations_numba`` (one pass, same result)."""
+    q = np.asarray(q)
+    if q.dtype in (np.float32, np.float64) and q.size >= 4096:
+        fast = R._numba_kernels()
+        if fast is not None:
+            return fast.normalize_continuous(q)
+    return _continuous(R.quat_normalize(q))
 
 
 def _continuous(q: np.ndarray) -> np.ndarray:
