@@ -9,13 +9,19 @@ at the same rate, with no observation/reward work.
 
 Targets (issue 8): env >= 80 % of raw physics throughput; observation + reward <= 5 us per env-step at N = 1024.
 
-Usage: ``python benchmarks/bench_sim.py [--quick] [--compile]``; prints a rich table and writes
+The kernel parts are timed twice in the same process, with the env's default fused numba kernels
+(:mod:`interprior.sim._fused_numba`) and with the torch reference kernels, so their ratio holds even on a loaded
+machine: state read (backend arrays -> torch + SDF lookup), x_t, goals (goal frame indices + task masks + residual
++ masked and full tokens, i.e. ``env._observe`` minus x_t), reward + terminations.
+
+Usage: ``python benchmarks/bench_sim.py [--quick] [--sizes 1024]``; prints a rich table and writes
 ``benchmarks/results/sim.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -28,8 +34,8 @@ import torch
 from interprior.procedural import walk_and_lift
 from interprior.sim.backend import MujocoCBackend
 from interprior.sim.control import action_map_for
-from interprior.sim.env import EnvConfig, HoiVecEnv
-from interprior.sim.observations import compute_observation, flatten_observation
+from interprior.sim.env import EnvConfig, HoiVecEnv, observation_and_goals
+from interprior.sim.observations import observation_vector
 from interprior.sim.playback import record_rollout
 from interprior.sim.reset import MotionLibrary
 from interprior.sim.scene import BoxObject, build_embodiment_scene
@@ -95,13 +101,20 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         env._observe(s)
         env._rewards(s, tq, qv)
 
-    kern_wall, kern_cpu = timed(kernels, steps)
-    # the parts: state read (+ SDF), x_t, goals (reference gather + residual + tokens), reward + terminations
+    # the parts: state read (+ SDF), x_t, goals (reference indices + residual + tokens), reward + terminations;
+    # fused numba kernels (the env's default) and the torch reference kernels, same state, same process
+    fused_kernel = env._kernel
+    torch_kernel = functools.partial(observation_and_goals, fused=False)
+    parts = {}
+    for tag, kern, fused in (("", fused_kernel, True), ("_torch", torch_kernel, False)):
+        env._kernel = kern
+        _, parts["kern" + tag] = timed(kernels, steps)
+        _, parts["obs" + tag] = timed(lambda f=fused: observation_vector(state, f), steps)
+        _, parts["goal" + tag] = timed(lambda: env._observe(state), steps)
+        parts["goal" + tag] -= parts["obs" + tag]
+    env._kernel = fused_kernel
     _, read_cpu = timed(env.read_state, steps)
-    _, obs_cpu = timed(lambda: flatten_observation(compute_observation(state)), steps)
-    _, goal_cpu = timed(lambda: env._observe(state), steps)
     _, rew_cpu = timed(lambda: env._rewards(state, tq, qv), steps)
-    goal_cpu -= obs_cpu
     # raw physics: the same model, states and targets
     raw = MujocoCBackend(scene, n, nthread=1)
     starts = lib.global_index(*lib.sample_starts(n, torch.Generator().manual_seed(0))).numpy()
@@ -123,24 +136,38 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         "raw_env_steps_per_s_per_core": es / raw_cpu, "env_env_steps_per_s_per_core": es / env_cpu,
         "env_fraction_of_raw": raw_cpu / env_cpu,
         "raw_us_per_env_step": 1e6 * raw_cpu / es, "env_us_per_env_step": 1e6 * env_cpu / es,
-        "obs_reward_us_per_env_step": 1e6 * kern_cpu / es,
-        "read_state_us": 1e6 * read_cpu / es, "obs_xt_us": 1e6 * obs_cpu / es, "goals_us": 1e6 * goal_cpu / es,
-        "reward_us": 1e6 * rew_cpu / es, "env_wall_s": env_wall, "raw_wall_s": raw_wall,
+        "obs_reward_us_per_env_step": 1e6 * parts["kern"] / es,
+        "read_state_us": 1e6 * read_cpu / es, "obs_xt_us": 1e6 * parts["obs"] / es, "goals_us": 1e6 * parts["goal"] / es,
+        "reward_us": 1e6 * rew_cpu / es,
+        "torch_obs_reward_us_per_env_step": 1e6 * parts["kern_torch"] / es,
+        "torch_obs_xt_us": 1e6 * parts["obs_torch"] / es, "torch_goals_us": 1e6 * parts["goal_torch"] / es,
+        "env_wall_s": env_wall, "raw_wall_s": raw_wall,
         "obs_dim": int(env.get_observations()["obs"].shape[-1]),
         "goal_shape": list(env.get_observations()["goal"].shape[1:]),
     }
 
 
+def _numba_version() -> str | None:
+    try:
+        import numba
+
+        return numba.__version__
+    except ImportError:
+        return None
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps (smoke run)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024], help="numbers of envs N")
     args = ap.parse_args()
     torch.set_num_threads(1)
     from rich.console import Console
     from rich.progress import track
     from rich.table import Table
 
-    plan = {1: 100, 64: 10, 1024: 2} if not args.quick else {1: 10, 64: 2, 1024: 1}
+    steps = {1: 10, 64: 2, 1024: 1} if args.quick else {1: 100, 64: 10, 1024: 2}
+    plan = {n: steps.get(n, max(1, 2048 // n)) for n in args.sizes}
     rows = []
     cases = [("humanoid+box", humanoid_case), ("g1_39+box", g1_case)]
     jobs = [(c, n) for c in cases for n in plan]
@@ -149,19 +176,22 @@ def main() -> None:
         if name not in built:
             built[name] = make()
         rows.append(bench_case(name, *built[name], n, plan[n]))
-    table = Table(title="interprior sim: env-steps/s per core and µs per env-step (1 sim thread, torch 1 thread)")
+    table = Table(title="interprior sim: env-steps/s per core and µs per env-step (1 sim thread, torch 1 thread; "
+                        "kernels fused numba, 'torch' = the torch reference kernels)")
     for col in ("case", "N", "raw mj_step /s", "env /s", "env/raw", "raw µs", "read µs", "x_t µs", "goals µs",
-                "reward µs", "all kernels µs"):
+                "reward µs", "all kernels µs", "torch x_t µs", "torch goals µs", "torch all µs"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["case"], str(r["num_envs"]), f"{r['raw_env_steps_per_s_per_core']:,.0f}",
                       f"{r['env_env_steps_per_s_per_core']:,.0f}", f"{100 * r['env_fraction_of_raw']:.0f} %",
                       f"{r['raw_us_per_env_step']:.0f}", f"{r['read_state_us']:.1f}", f"{r['obs_xt_us']:.1f}",
-                      f"{r['goals_us']:.1f}", f"{r['reward_us']:.1f}", f"{r['obs_reward_us_per_env_step']:.1f}")
-    Console(width=170).print(table)
+                      f"{r['goals_us']:.1f}", f"{r['reward_us']:.1f}", f"{r['obs_reward_us_per_env_step']:.1f}",
+                      f"{r['torch_obs_xt_us']:.1f}", f"{r['torch_goals_us']:.1f}",
+                      f"{r['torch_obs_reward_us_per_env_step']:.1f}")
+    Console(width=200).print(table)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     out = {"benchmark": "sim", "machine": platform.processor() or platform.machine(), "python": platform.python_version(),
-           "torch": torch.__version__, "quick": args.quick, "repeats": REPEATS,
+           "torch": torch.__version__, "numba": _numba_version(), "quick": args.quick, "repeats": REPEATS,
            "load_average_1min": os.getloadavg()[0], "rows": rows, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     from interprior.atomic import atomic_write_text
 

@@ -28,6 +28,21 @@ _F1 = np.float32(1.0)
 _F2 = np.float32(2.0)
 _EPS_VN = np.float32(1e-7)
 _EPS_W = np.float32(1e-12)
+_PI_2 = np.float32(math.pi / 2)
+_PI_4 = np.float32(math.pi / 4)
+_TAN_PI_8 = np.float32(0.41421356237309503)
+# Cephes atanf minimax polynomial on |t| <= tan(pi / 8) (relative error ~2e-7)
+_A0, _A1 = np.float32(8.05374449538e-2), np.float32(-1.38776856032e-1)
+_A2, _A3 = np.float32(1.99777106478e-1), np.float32(-3.33329491539e-1)
+
+# Explicit signatures with any-layout ("A") arrays: the state's fields are often strided views (slices of the
+# backend's (N, B + 1, .) arrays, transposed SDF results) and the reference library can be large, so the kernels
+# read them in place instead of copying them to C order each step.  Compiled once (cached on disk).
+_F2A, _F3A = "float32[:, :]", "float32[:, :, :]"
+_STATE = ", ".join([_F3A] * 4 + [_F2A] * 4 + [_F3A, _F2A, _F2A])
+_OBS_SIG = f"void({_STATE}, float32[:, ::1])"
+_GOAL_SIG = (f"void({_STATE}, {_STATE}, int64[:, :], boolean[:, :, :], boolean[:, :, :], boolean[:, :], int64[:, :], "
+             "float32[:, :, ::1], float32[:, :, ::1])")
 
 
 @numba.njit(inline="always")
@@ -47,6 +62,26 @@ def _heading(w, x, y, z):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
+def _atan_unit(t):  # pragma: no cover - compiled
+    """atan(t) for t in [0, 1] (Cephes atanf: one range reduction at tan(pi / 8), then a degree-9 odd polynomial)."""
+    y = _F0
+    if t > _TAN_PI_8:
+        y = _PI_4
+        t = (t - _F1) / (t + _F1)
+    z = t * t
+    return y + ((((_A0 * z + _A1) * z + _A2) * z + _A3) * z * t + t)
+
+
+@numba.njit(inline="always")
+def _atan2_pos(a, b):  # pragma: no cover - compiled
+    """atan2(a, b) for a >= 0, b >= 0, not both 0: in [0, pi / 2].  libm's atan2f was ~40 % of the goal kernel
+    (it is not inlined or vectorised); this stays within 1e-6 of torch's atan2 (tested through the kernels)."""
+    if a <= b:
+        return _atan_unit(a / b)
+    return _PI_2 - _atan_unit(b / a)
+
+
+@numba.njit(inline="always")
 def _log_rel(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     """``quat_to_axis_angle(quat_mul(a, quat_conjugate(b)))`` (axis * angle, rad, angle in [0, pi])."""
     bx, by, bz = -bx, -by, -bz
@@ -60,15 +95,15 @@ def _log_rel(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     if vn < _EPS_VN:
         s = _F2 / max(w, _EPS_W)
     else:
-        s = _F2 * math.atan2(vn, w) / vn
+        s = _F2 * _atan2_pos(vn, w) / vn  # w >= 0 here
     return x * s, y * s, z * s
 
 
-@numba.njit(cache=True, fastmath=False, nogil=True)
+@numba.njit(_OBS_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def observation_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc, out):  # pragma: no cover - compiled
     """x_t (paper Sec. 3.1) of N world-frame states into ``out`` (N, 20 B + 15) float32.
 
-    Inputs (float32, C-contiguous): bp, bl, ba, bv (N, B, 3) body positions m / velocities m/s, rad/s / nearest
+    Inputs (float32, any strides): bp, bl, ba, bv (N, B, 3) body positions m / velocities m/s, rad/s / nearest
     object vectors m; bq (N, B, 4) wxyz; op, ol, oa (N, 3); oq (N, 4); bd, bc (N, B) signed distance m, contact.
     Output as :func:`interprior.sim.observations.compute_observation` flattened: heading frame of body 0.
     """
@@ -131,7 +166,7 @@ def observation_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc, out):  # prag
         row[o_obj + 14] = oa[n, 2]
 
 
-@numba.njit(cache=True, fastmath=False, nogil=True)
+@numba.njit(_GOAL_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                 rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
                 index, mask_h, mask_i, mask_o, offsets, goal, full):  # pragma: no cover - compiled

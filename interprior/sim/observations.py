@@ -149,7 +149,7 @@ def fused_kernels():
 
 
 def state_arrays(state: HoiState) -> tuple[np.ndarray, ...] | None:
-    """The fields of ``state`` as C-contiguous float32 numpy arrays (zero-copy where they already are), in
+    """The fields of ``state`` as float32 numpy views (zero-copy, strides kept: the kernels read any layout), in
     :class:`HoiState` field order (what the fused kernels take); None if any is not a float32 CPU tensor without grad
     (the fused kernels then do not apply)."""
     out = []
@@ -157,7 +157,7 @@ def state_arrays(state: HoiState) -> tuple[np.ndarray, ...] | None:
         t = getattr(state, f.name)
         if t.dtype != torch.float32 or t.device.type != "cpu" or t.requires_grad:
             return None
-        out.append(np.ascontiguousarray(t.numpy()))
+        out.append(t.numpy())
     return tuple(out)
 
 
