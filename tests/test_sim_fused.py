@@ -151,11 +151,20 @@ def test_fallbacks_without_numba_float64_and_autograd(monkeypatch):
     assert cur.body_pos.grad is not None
 
 
-def test_goal_index_out_of_range_raises():
+def test_bad_index_and_shapes_raise_instead_of_reading_out_of_bounds():
     cur, lib, idx, masks, off = case(39, n=4, frames=12)
-    idx[2, 3] = 12
+    bad = idx.clone()
+    bad[2, 3] = 12
     with pytest.raises(IndexError):
-        G.library_goal_tokens(cur, lib, idx, masks, off)
+        G.library_goal_tokens(cur, lib, bad, masks, off)
+    with pytest.raises(ValueError, match="library"):  # a library of another embodiment
+        G.library_goal_tokens(cur, random_state((12,), 52, torch.Generator().manual_seed(0)), idx, masks, off)
+    with pytest.raises(ValueError, match="masks"):
+        G.library_goal_tokens(cur, lib, idx, masks.map(lambda m: m[:, :, :1] if m.ndim == 3 else m), off)
+    broken = cur.clone()
+    broken.contact = broken.contact[:, :5]
+    with pytest.raises(ValueError, match="field shapes"):
+        O.observation_vector(broken)
 
 
 @pytest.mark.parametrize("task", G.TASKS)

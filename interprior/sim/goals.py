@@ -256,6 +256,10 @@ def library_goal_tokens(current: HoiState, library: HoiState, index: torch.Tenso
     nb, frames = cur[0].shape[1], lib[0].shape[0]
     if n and (int(index.min()) < 0 or int(index.max()) >= frames):  # the kernel does not bounds-check
         raise IndexError(f"goal frame index out of range [0, {frames})")
+    shapes = [tuple(t.shape) for t in (masks.human, masks.interaction, masks.object, offsets)]
+    if lib[0].shape[1] != nb or cur[0].shape[0] != n or shapes != [(n, g, nb), (n, g, nb), (n, g), (n, g)]:
+        raise ValueError(f"library_goal_tokens: current {cur[0].shape[:2]} and library {lib[0].shape[:2]} (., bodies), "
+                         f"index {(n, g)}; masks human/interaction/object and offsets have shapes {shapes}")
     goal = torch.empty(n, g, 19 * nb + 14, dtype=torch.float32)
     full = torch.empty(n, g, 19 * nb + 14, dtype=torch.float32)
     as_np = lambda t, dt: np.ascontiguousarray(t.numpy(), dtype=dt)  # noqa: E731

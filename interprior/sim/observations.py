@@ -20,6 +20,7 @@ reference implementation and the fallback (GPU tensors, autograd, float64, no nu
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import fields
 
 import numpy as np
@@ -145,6 +146,8 @@ def fused_kernels():
                 _FUSED = mod
             except ImportError:  # numba not installed
                 pass
+            except Exception as exc:  # pragma: no cover - e.g. no writable numba cache location
+                warnings.warn(f"fused sim kernels unavailable ({exc}); using the torch kernels", stacklevel=2)
     return _FUSED or None
 
 
@@ -158,6 +161,12 @@ def state_arrays(state: HoiState) -> tuple[np.ndarray, ...] | None:
         if t.dtype != torch.float32 or t.device.type != "cpu" or t.requires_grad:
             return None
         out.append(t.numpy())
+    # the kernels do not bounds-check: every field must have the layout of HoiState's docstring
+    lead, nb = out[0].shape[:1], out[0].shape[1]
+    want = [(nb, 3), (nb, 4), (nb, 3), (nb, 3), (3,), (4,), (3,), (3,), (nb, 3), (nb,), (nb,)]
+    if any(a.shape != lead + w for a, w in zip(out, want)):
+        raise ValueError(f"HoiState field shapes {[a.shape for a in out]} do not match (N, B, .) with N, B = "
+                         f"{lead[0] if lead else None}, {nb}")
     return tuple(out)
 
 
