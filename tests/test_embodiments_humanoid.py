@@ -255,3 +255,31 @@ def test_skeleton_from_non_rigid_body_poses_is_refused():
         skeleton_from_body_poses(pos, quat, tolerance=0.01)
     with pytest.raises(ValueError, match=r"\(T, 52, 3\)"):
         skeleton_from_body_poses(pos[:, :30], quat[:, :30])
+
+
+def test_soles_fitted_to_the_reference_floor():
+    """Rest-pose body poses of the default humanoid lifted 2 cm (a subject whose soles sit 2 cm lower): the fit
+    lowers the soles by 2 cm, and the rebuilt humanoid's feet touch z = 0 at those poses."""
+    from interprior.embodiments.smplx_humanoid import fit_soles_to_floor, humanoid_skeleton
+
+    sk = humanoid_skeleton()
+    m = build_humanoid_spec(skeleton=sk).compile()
+    d = mujoco.MjData(m)
+    frames = []
+    for dz in np.linspace(0.0, 0.1, 10):  # 10 frames: standing (6 lowest) and hopping up to 10 cm
+        d.qpos[:] = m.qpos0
+        d.qpos[2] += 0.02 + (dz if dz > 0.05 else 0.0)
+        mujoco.mj_kinematics(m, d)
+        frames.append((d.xpos[1:53].copy(), d.xquat[1:53].copy()))
+    pos, quat = (np.stack(x) for x in zip(*frames, strict=True))
+    fitted, drop = fit_soles_to_floor(sk, pos, quat)
+    assert drop == pytest.approx(0.02, abs=1e-6)
+    m2 = build_humanoid_spec(skeleton=fitted).compile()
+    d2 = mujoco.MjData(m2)
+    d2.qpos[:] = m2.qpos0
+    d2.qpos[:3] = pos[0, 0]
+    d2.qpos[3:7] = quat[0, 0]
+    mujoco.mj_forward(m2, d2)
+    lowest = min(float(d2.geom_xpos[g][2] - m2.geom_size[g][2]) for g in range(m2.ngeom)
+                 if m2.body(m2.geom_bodyid[g]).name in ("L_Ankle", "R_Ankle", "L_Toe", "R_Toe"))
+    assert abs(lowest) < 1e-6

@@ -102,7 +102,8 @@ def run_skeleton(refs: RunReferences, source: str = "corpus", spread_warn: float
     Each sequence's body offsets are read back from its body poses
     (:func:`interprior.embodiments.smplx_humanoid.skeleton_from_body_poses`); the run uses the per-joint median
     over sequences, and warns when subjects differ by more than ``spread_warn`` m (one MuJoCo model serves every
-    env, so a many-subject run tracks the median subject).  Without it the mean-shape humanoid is 6 cm shorter
+    env, so a many-subject run tracks the median subject).  The foot boxes are thickened so the feet stand on the
+    references' floor (:func:`interprior.embodiments.smplx_humanoid.fit_soles_to_floor`).  Without it the mean-shape humanoid is 6 cm shorter
     than e.g. the InterMimic OMOMO subjects and the untrained policy starts 4 cm off its reference on average."""
     import warnings
 
@@ -121,7 +122,11 @@ def run_skeleton(refs: RunReferences, source: str = "corpus", spread_warn: float
     if spread > spread_warn:
         warnings.warn(f"{source}: the run's {len(fits)} sequences come from different body shapes (joints differ "
                       f"by up to {spread * 100:.1f} cm); the simulated humanoid uses the median skeleton", stacklevel=2)
-    return H.HumanoidSkeleton(joints=med, kind="reference")
+    sk = H.HumanoidSkeleton(joints=med, kind="reference")
+    pos = np.concatenate([s.human.body_pos for s in refs.sequences])
+    quat = np.concatenate([s.human.body_quat for s in refs.sequences])
+    sk, _ = H.fit_soles_to_floor(sk, pos, quat)
+    return sk
 
 
 def build_run_scene(refs: RunReferences, skeleton: str = "reference"):

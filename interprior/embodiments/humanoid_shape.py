@@ -107,9 +107,11 @@ def _bone(i: int, joints: np.ndarray, parents: np.ndarray, children: list[list[i
     return _TIP_LENGTH_FRACTION * parent_bone
 
 
-def _skeleton_primitives(joints: np.ndarray, parents: np.ndarray, radius_of=None, box_of=None) -> list[Primitive]:
+def _skeleton_primitives(joints: np.ndarray, parents: np.ndarray, radius_of=None, box_of=None,
+                         sole_drop: float = 0.0) -> list[Primitive]:
     """Default-geometry primitives (masses 0 here); ``radius_of(i, a, b)`` / ``box_of(i, centre, half)`` may
-    override the capsule radius and box extents (vertex fitting)."""
+    override the capsule radius and box extents (vertex fitting); ``sole_drop`` (m) lowers the soles of the foot
+    and toe boxes (thicker feet)."""
     children = _children(parents)
     out: list[Primitive] = []
     for i, name in enumerate(NAMES):
@@ -122,7 +124,7 @@ def _skeleton_primitives(joints: np.ndarray, parents: np.ndarray, radius_of=None
             out.append(Primitive("sphere", (r,), 0.0, pos=_HEAD_CENTER))
             continue
         if base in ("Ankle", "Toe", "Wrist"):
-            centre, half = _box(i, name, joints, children)
+            centre, half = _box(i, name, joints, children, sole_drop)
             if box_of is not None:
                 centre, half = box_of(i, centre, half)
             out.append(Primitive("box", tuple(float(x) for x in half), 0.0, pos=tuple(float(x) for x in centre)))
@@ -139,15 +141,17 @@ def _skeleton_primitives(joints: np.ndarray, parents: np.ndarray, radius_of=None
     return out
 
 
-def _box(i: int, name: str, joints: np.ndarray, children: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
+def _box(i: int, name: str, joints: np.ndarray, children: list[list[int]],
+         sole_drop: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Axis-aligned (centre, half-extents) of the foot, toe and palm boxes in the body frame, metres."""
     base = name[2:]
+    sole = _SOLE_BELOW_TOE + float(sole_drop)
     if base == "Ankle":
         toe = joints[children[i][0]] - joints[i]
-        lo = np.array([-_HEEL_BACK, min(0.0, toe[1]) - _FOOT_HALF_WIDTH, toe[2] - _SOLE_BELOW_TOE])
+        lo = np.array([-_HEEL_BACK, min(0.0, toe[1]) - _FOOT_HALF_WIDTH, toe[2] - sole])
         hi = np.array([toe[0], max(0.0, toe[1]) + _FOOT_HALF_WIDTH, toe[2] + _FOOT_TOP_ABOVE_TOE])
     elif base == "Toe":
-        lo = np.array([0.0, -_FOOT_HALF_WIDTH, -_SOLE_BELOW_TOE])
+        lo = np.array([0.0, -_FOOT_HALF_WIDTH, -sole])
         hi = np.array([_TOE_LENGTH, _FOOT_HALF_WIDTH, _FOOT_TOP_ABOVE_TOE * 0.5])
     else:  # Wrist: the palm, from the wrist to the middle finger's base
         mid = joints[NAMES.index(name[:2] + "Middle1")] - joints[i]
@@ -163,10 +167,12 @@ def _finish(prims: list[Primitive], joints: np.ndarray, total_mass: float) -> Bo
     return BodyShape(primitives=tuple(prims), standing_height=float(-lowest), total_mass=float(total_mass))
 
 
-def default_shape(joints: np.ndarray, parents: np.ndarray, total_mass: float = DEFAULT_TOTAL_MASS) -> BodyShape:
-    """Primitives from the anthropometric defaults for rest ``joints`` (52, 3) z-up m relative to the pelvis."""
+def default_shape(joints: np.ndarray, parents: np.ndarray, total_mass: float = DEFAULT_TOTAL_MASS,
+                  sole_drop: float = 0.0) -> BodyShape:
+    """Primitives from the anthropometric defaults for rest ``joints`` (52, 3) z-up m relative to the pelvis;
+    ``sole_drop`` (m, >= 0) lowers the soles (see ``smplx_humanoid.fit_soles_to_floor``)."""
     joints = np.asarray(joints, dtype=np.float64)
-    return _finish(_skeleton_primitives(joints, np.asarray(parents)), joints, total_mass)
+    return _finish(_skeleton_primitives(joints, np.asarray(parents), sole_drop=sole_drop), joints, total_mass)
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -180,6 +180,38 @@ def skeleton_from_body_poses(body_pos: np.ndarray, body_quat: np.ndarray, source
     return HumanoidSkeleton(joints=joints, kind="reference")
 
 
+def fit_soles_to_floor(skeleton: HumanoidSkeleton, body_pos: np.ndarray, body_quat: np.ndarray,
+                       quantile: float = 0.25, max_drop: float = 0.05) -> tuple[HumanoidSkeleton, float]:
+    """Thicken the default foot boxes so the reference's feet stand on its floor (z = 0).
+
+    The default soles come from anthropometric constants; a reference recorded with the subject's mesh has its
+    soles lower relative to the ankle joints (the InterMimic OMOMO subject: the default feet hover 1.5-3.4 cm,
+    median 2.5 cm, above the floor in every frame, so each reset drops the humanoid).  The clearance is the
+    ``quantile`` over frames of the lowest foot-box corner (the frames where a foot is down), clipped to
+    [0, ``max_drop``]; the soles are lowered by it.
+
+    Args: skeleton with default (not model-fitted) geometry; body_pos (T, 52, 3) m / body_quat (T, 52, 4) wxyz,
+    z-up world frame with the floor at z = 0.
+    Returns: (skeleton with ``shape`` set, sole drop in m).
+    """
+    from interprior.geometry import rotations as R
+
+    shape = HS.default_shape(skeleton.joints, PARENTS)
+    feet = [BODY_NAMES.index(b) for b in FOOT_BODIES]
+    lowest = []
+    for i in feet:
+        p = shape.primitives[i]
+        c, h = np.asarray(p.pos), np.asarray(p.size)
+        corners = c + h * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])  # (8, 3) body
+        pos, quat = np.asarray(body_pos)[:, i], np.asarray(body_quat)[:, i]
+        world = R.quat_rotate(quat[:, None].repeat(8, 1), np.broadcast_to(corners, (len(pos), 8, 3))) + pos[:, None]
+        lowest.append(world[..., 2].min(-1))
+    clearance = float(np.quantile(np.min(lowest, axis=0), quantile))
+    drop = float(np.clip(clearance, 0.0, max_drop))
+    fitted = HS.default_shape(skeleton.joints, PARENTS, sole_drop=drop)
+    return HumanoidSkeleton(joints=skeleton.joints, kind=skeleton.kind, betas=skeleton.betas, shape=fitted), drop
+
+
 # ------------------------------------------------------------------------------------------ builder
 
 
