@@ -177,3 +177,17 @@ def test_full_scan_shipped_and_posed_with_the_simplified_centre(tmp_path):
     shift = np.array([*(CAMERA_FROM_WORLD.T @ CAMERA_OFFSET)[:2], -(np.percentile(lowest, 5) - 0.02)])
     after = posed_vertices(mesh, seq.object.pos.astype(np.float64), seq.object.quat.astype(np.float64))
     assert np.abs(after - (gt.world_vertices() + shift)).max() < 1e-5
+
+
+def test_frame_times_parse_and_malformed_rows_are_named(tmp_path):
+    from interprior.datasets.behave import frame_seconds
+
+    src = tmp_path / "Date01_Sub01_x" / "object_fit_all.npz"
+    ok = np.array(["t0003.033", "t0003.067", "t0010.000"])
+    np.testing.assert_allclose(frame_seconds(ok, src), [3.033, 3.067, 10.0])
+    for bad, row in ((["t0003.033", "3.067", "t0004.000"], 1), (["t0001.0\nt0002.0", "t0003.0"], 0),
+                     (["t0001.000", "t0002.000x"], 1)):
+        with pytest.raises(InputError, match=f"frame_times.*row {row}: malformed"):
+            frame_seconds(np.array(bad), src)
+    with pytest.raises(InputError, match="not increasing at row 2"):
+        frame_seconds(np.array(["t0001.000", "t0002.000", "t0002.000"]), src)
