@@ -164,7 +164,7 @@ def state_arrays(state: HoiState) -> tuple[np.ndarray, ...] | None:
     # the kernels do not bounds-check: every field must have the layout of HoiState's docstring
     lead, nb = out[0].shape[:1], out[0].shape[1]
     want = [(nb, 3), (nb, 4), (nb, 3), (nb, 3), (3,), (4,), (3,), (3,), (nb, 3), (nb,), (nb,)]
-    if any(a.shape != lead + w for a, w in zip(out, want)):
+    if any(a.shape != lead + w for a, w in zip(out, want, strict=True)):
         raise ValueError(f"HoiState field shapes {[a.shape for a in out]} do not match (N, B, .) with N, B = "
                          f"{lead[0] if lead else None}, {nb}")
     return tuple(out)
