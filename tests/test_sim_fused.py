@@ -144,6 +144,11 @@ def test_fallbacks_without_numba_float64_and_autograd(monkeypatch):
     c64, l64 = cur.to(torch.float64), lib.to(torch.float64)
     assert O.observation_vector(c64).dtype == torch.float64
     assert G.library_goal_tokens(c64, l64, idx, masks, off)[0].dtype == torch.float64
+    # tensors on another device (here "meta", standing in for a GPU) take the torch path on that device
+    meta = observation_and_goals(cur.to("meta"), lib.to("meta"), masks.human.to("meta"), masks.interaction.to("meta"),
+                                 masks.object.to("meta"), off.to("meta"), "contact", goal_index=idx.to("meta"),
+                                 fused=True)[0]
+    assert meta["goal"].device.type == "meta" and meta["goal"].shape == (5, 5, 19 * 39 + 14)
     cur.body_pos.requires_grad_(True)
     out = O.observation_vector(cur)
     assert out.requires_grad

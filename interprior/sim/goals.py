@@ -216,14 +216,14 @@ def goal_tokens(d: dict[str, torch.Tensor], masks: GoalMasks, offsets: torch.Ten
     ``task_masks("full", masks)`` (tested).
     """
     n, g = offsets.shape
-    dt = d["human"].dtype
-    ones_b = torch.ones(n, g, d["human"].shape[2], dtype=dt)
+    dt, dev = d["human"].dtype, d["human"].device
+    ones_b = torch.ones(n, g, d["human"].shape[2], dtype=dt, device=dev)
     full = torch.cat([d["human"].reshape(n, g, -1), d["object"], d["interaction"].reshape(n, g, -1), ones_b,
-                      torch.ones(n, g, 1, dtype=dt), ones_b, offsets.to(dt)[..., None]], dim=-1)
+                      torch.ones(n, g, 1, dtype=dt, device=dev), ones_b, offsets.to(dt)[..., None]], dim=-1)
     mh, mi, mo = (m.to(dt) for m in (masks.human, masks.interaction, masks.object))
     mask = torch.cat([mh.repeat_interleave(HUMAN_FEATURES, dim=-1), mo[..., None].expand(n, g, OBJECT_FEATURES),
                       mi.repeat_interleave(INTERACTION_FEATURES, dim=-1), mh, mo[..., None], mi,
-                      torch.ones(n, g, 1, dtype=dt)], dim=-1)
+                      torch.ones(n, g, 1, dtype=dt, device=dev)], dim=-1)
     return full * mask, full
 
 
