@@ -124,8 +124,12 @@ def _legacy_arrays(seq_dir: Path) -> dict:
 
 
 def _resample(seconds: np.ndarray, pose: np.ndarray, trans: np.ndarray, orot: np.ndarray, otrans: np.ndarray):
-    """60 fps -> 30 fps: slerp every joint and object rotation, lerp the translations."""
+    """60 fps -> 30 fps: slerp every joint and object rotation, lerp the translations.  When every 30 fps time
+    falls on a source sample (regular 60 fps capture: weights < 1e-9 of a frame) this is a gather of every second
+    frame, taken directly: the same rotations, the source's own axis-angle values, and 3x faster."""
     _, left, w = resample_indices(seconds, TARGET_FPS)
+    if np.all(w < 1e-9):
+        return pose[left], trans[left], orot[left], otrans[left]
     q = slerp_at(R.axis_angle_to_quat(pose), left, w)
     oq = slerp_at(R.matrix_to_quat(orot), left, w)
     return (R.quat_to_axis_angle(q), lerp_at(trans, left, w), R.quat_to_matrix(oq), lerp_at(otrans, left, w))

@@ -139,3 +139,25 @@ def test_ground_npz_bad_inputs(tmp_path, case, field):
     with pytest.raises(InputError) as exc:
         _one(tmp_path, "ground")
     assert exc.value.field == field
+
+
+def test_regular_60fps_resampling_is_a_gather_equal_to_slerp():
+    """On a regular 60 fps clock every 30 fps sample is a source frame: the shortcut returns those frames, and they
+    are the rotations the slerp path gives (axis-angles may differ by 2 pi, the rotation does not)."""
+    from interprior.datasets.common import lerp_at, resample_indices, slerp_at
+    from interprior.datasets.hodome import _resample
+
+    g = np.random.default_rng(3)
+    T = 61
+    secs = np.arange(T) / 60.0
+    pose = g.normal(scale=1.5, size=(T, 52, 3))
+    trans, otrans = g.normal(size=(T, 3)), g.normal(size=(T, 3))
+    orot = R.quat_to_matrix(R.quat_normalize(g.normal(size=(T, 4))))
+    p30, t30, r30, o30 = _resample(secs, pose, trans, orot, otrans)
+    assert p30.shape == (31, 52, 3)
+    np.testing.assert_array_equal(p30, pose[::2])
+    _, left, w = resample_indices(secs, 30.0)
+    q = slerp_at(R.axis_angle_to_quat(pose), left, w)
+    assert np.max(R.quat_angle_between(R.axis_angle_to_quat(p30), q)) < 1e-9
+    np.testing.assert_allclose(t30, lerp_at(trans, left, w), atol=1e-12)
+    np.testing.assert_allclose(r30, orot[::2], atol=1e-12)
