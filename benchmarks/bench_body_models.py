@@ -2,8 +2,9 @@
 
 * joints-only: ``BodyModel.forward`` = rest joints from betas once + batched rigid FK
   (``interprior.body_models.kinematics``; backends numba f64/f32 and the numpy fallback). Target >= 1M frames/s.
-* vertices: ``BodyModel.vertices`` (smplx LBS, float32) on a synthetic SMPL-X file in the official layout
-  (10,475 vertices, 55 joints), with and without pose correctives. Target >= 5k frames/s on one core.
+* vertices: ``BodyModel.vertices`` (smplx LBS) on a synthetic SMPL-X file in the official layout (10,475
+  vertices, 55 joints), pose correctives in exact float32 and in bfloat16 (``corrective_precision``, see
+  ``interprior/body_models/lbs.py``), and without correctives. Target >= 5k frames/s on one core.
 
 One thread (``OMP_NUM_THREADS=1``, ``torch.set_num_threads(1)``), best of ``--repeats``. Prints a rich table and
 writes ``benchmarks/results/body_models.json``.
@@ -87,6 +88,9 @@ def bench_joints(frames: int, repeats: int, seq_len: int = 10_000) -> list[dict]
 
 
 def bench_vertices(bm: BodyModel, frames: int, repeats: int, device: str) -> list[dict]:
+    """Vertex LBS rows: both pose-corrective precisions (``corrective_precision`` "fp32" exact, "bf16" fast), full
+    pose and OMOMO-style body-only pose, and correctives off. bf16 rows also record their max vertex deviation
+    from the fp32 path on the same poses (m)."""
     rng = np.random.default_rng(1)
     pose = rng.normal(0, 0.4, (frames, bm.num_joints, 3))
     trans = rng.normal(size=(frames, 3))
@@ -94,14 +98,26 @@ def bench_vertices(bm: BodyModel, frames: int, repeats: int, device: str) -> lis
     body_only = pose.copy()
     body_only[:, 22:] = 0.0  # OMOMO-style: hands, jaw and eyes at zero
     rows = []
-    for label, p, corr in (("full pose, correctives on", pose, True),
-                           ("body-only pose (hands/face 0), correctives on", body_only, True),
-                           ("full pose, correctives off", pose, False)):
-        dt, cpu = _best(lambda p=p, c=corr: bm.vertices(p, trans, betas, pose_correctives=c, device=device),
-                        repeats)
-        rows.append({"name": f"vertices {bm.model_type} V={bm.arrays.v_template.shape[0]}, {label}, {device}",
-                     "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "cpu_seconds": cpu,
-                     "frames_per_cpu_s": frames / cpu, "target": 5e3})
+    exact = {}
+    for label, p, corr, prec in (("full pose, correctives on, fp32", pose, True, "fp32"),
+                                 ("full pose, correctives on, bf16", pose, True, "bf16"),
+                                 ("body-only pose (hands/face 0), correctives on, fp32", body_only, True, "fp32"),
+                                 ("body-only pose (hands/face 0), correctives on, bf16", body_only, True, "bf16"),
+                                 ("full pose, correctives off", pose, False, "fp32")):
+        def run(p=p, c=corr, prec=prec):
+            return bm.vertices(p, trans, betas, pose_correctives=c, device=device, corrective_precision=prec)
+
+        dt, cpu = _best(run, repeats)
+        row = {"name": f"vertices {bm.model_type} V={bm.arrays.v_template.shape[0]}, {label}, {device}",
+               "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "cpu_seconds": cpu,
+               "frames_per_cpu_s": frames / cpu, "target": 5e3, "corrective_precision": prec if corr else None}
+        if corr and device == "cpu":
+            v = run()[0]
+            if prec == "fp32":
+                exact[id(p)] = v
+            else:
+                row["max_abs_err_vs_fp32_m"] = float(np.abs(v - exact[id(p)]).max())
+        rows.append(row)
     return rows
 
 
@@ -129,12 +145,14 @@ def main() -> None:
     from rich.table import Table
 
     table = Table(title="body models (1 thread)")
-    for c in ("benchmark", "frames", "wall s", "frames/s", "frames/cpu-s", "target", "ok (cpu)"):
+    for c in ("benchmark", "frames", "wall s", "frames/s", "frames/cpu-s", "target", "ok (cpu)", "max err vs fp32"):
         table.add_column(c)
     for r in rows:
+        err = r.get("max_abs_err_vs_fp32_m")
         table.add_row(r["name"], str(r["frames"]), f"{r['seconds']:.3f}", f"{r['frames_per_s']:,.0f}",
                       f"{r['frames_per_cpu_s']:,.0f}", f"{r['target']:,.0f}",
-                      "yes" if r["frames_per_cpu_s"] >= r["target"] else "no")
+                      "yes" if r["frames_per_cpu_s"] >= r["target"] else "no",
+                      "" if err is None else f"{err * 1e6:.1f} µm")
     Console().print(table)
     out = {"load_average": os.getloadavg(), "machine": {"platform": platform.platform(), "processor": platform.processor(),
                        "cpu_count": os.cpu_count(), "torch": torch.__version__,

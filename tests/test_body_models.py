@@ -180,14 +180,14 @@ def test_synthetic_file_loads_in_smplx_and_fk_matches(synth_dir, model_type, gen
     ref_j, ref_v = _smplx_joints(model, pose, betas, trans, model_type)
     joints, quats = bm.forward(pose, trans, betas)
     assert np.abs(joints - ref_j[:, :nj]).max() < 1e-5  # smplx adds the mean hand; so does BodyModel
-    for backend in ("cpu", "torch"):
-        verts, vj = bm.vertices(pose, trans, betas, backend=backend, chunk=4)
+    for backend in ("cpu", "torch"):  # the exact float32 corrective path (bf16: tests/test_body_models_lbs.py)
+        verts, vj = bm.vertices(pose, trans, betas, backend=backend, chunk=4, corrective_precision="fp32")
         assert np.abs(verts - ref_v).max() < 1e-5 and np.abs(vj - ref_j[:, :nj]).max() < 1e-5, backend
     if model_type != "smpl":  # zero hands (as in OMOMO): the identity joints drop out of the corrective GEMM
         pz = pose.copy()
         pz[:, 22 if model_type == "smplh" else 25:] = 0.0
         ref_jz, ref_vz = _smplx_joints(model, pz, betas, trans, model_type)
-        vz, _ = bm.vertices(pz, trans, betas)
+        vz, _ = bm.vertices(pz, trans, betas, corrective_precision="fp32")
         assert np.abs(vz - ref_vz).max() < 1e-5
     nocorr, _ = bm.vertices(pose, trans, betas, pose_correctives=False)
     assert 1e-4 < np.abs(nocorr - ref_v).max() < 0.05  # correctives are small but present
@@ -220,8 +220,8 @@ def test_hand_pca_and_flat_mean_match_smplx(synth_dir):
     bm.vertices(pz[:1])  # builds the skinning cache
     _, basis = bm._skin.active(np.ones((1, 51 * 9), np.float32), 51)
     assert basis.shape[0] == 51 * 9  # all joints active -> the full basis
-    verts, _ = bm.vertices(pz)
-    assert bm._skin._active is not None and bm._skin._active[1].shape[0] == (51 - 15) * 9
+    verts, _ = bm.vertices(pz, corrective_precision="fp32")
+    assert bm._skin._active["fp32"][1].shape[0] == (51 - 15) * 9
     assert np.abs(verts - ref_v).max() < 1e-5
 
 
@@ -332,10 +332,13 @@ def test_vertex_path_without_numba_matches(synth_dir, monkeypatch):
 
     bm = BodyModel.load("smpl", "neutral", synth_dir)
     pose = np.random.default_rng(10).normal(0, 0.5, (4, 24, 3))
-    fast, _ = bm.vertices(pose, chunk=3)
+    pose[:, 10:] = 0.0  # identity joints: the reduced corrective basis on both paths
+    fast = {p: bm.vertices(pose, chunk=3, corrective_precision=p)[0] for p in ("fp32", "bf16")}
+    nocorr = bm.vertices(pose, chunk=3, pose_correctives=False)[0]
     monkeypatch.setattr(lbs, "_skin_kernel", lambda: None)
-    slow, _ = bm.vertices(pose, chunk=3)
-    np.testing.assert_allclose(fast, slow, atol=1e-6)
+    for p in ("fp32", "bf16"):  # same GEMM output on both paths: the block-planar layout is undone correctly
+        np.testing.assert_allclose(fast[p], bm.vertices(pose, chunk=3, corrective_precision=p)[0], atol=1e-6)
+    np.testing.assert_allclose(nocorr, bm.vertices(pose, chunk=3, pose_correctives=False)[0], atol=1e-6)
 
 
 def test_smplh_npz_16_betas(tmp_path):

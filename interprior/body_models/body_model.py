@@ -195,13 +195,18 @@ class BodyModel:
         pose = self._with_mean(pose)
         return forward_kinematics(pose, self.rest_joints(betas), self.parents, trans, dtype=dtype)
 
-    def vertices(self, pose, trans=None, betas=None, *, pose_correctives: bool = True, chunk: int = 128,
-                 device: str = "cpu", backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
+    def vertices(self, pose, trans=None, betas=None, *, pose_correctives: bool = True, chunk: int = 256,
+                 device: str = "cpu", backend: str = "auto",
+                 corrective_precision: str = "auto") -> tuple[np.ndarray, np.ndarray]:
         """Full-vertex path (LBS equal to smplx's): vertices (T, V, 3) and joints (T, J, 3), metres, float32.
 
         ``pose`` (T, J, 3) rad, ``trans`` (T, 3) m, ``betas`` (B,): as :meth:`forward`. ``pose_correctives=False``
         skips the pose blend shapes (a few mm; faster). ``backend`` "cpu" (numpy + sparse skinning), "torch"
         (dense, any ``device``) or "auto" (cpu on CPU, torch otherwise). Needs model files.
+        ``corrective_precision`` (cpu backend): "fp32" exact float32 pose-corrective GEMM; "bf16" bfloat16 inputs
+        with float32 accumulation (~2x faster, error < 0.4 % of the corrective offset: <= 0.1 mm for cm-scale
+        correctives); "auto" = "bf16" on CPUs with native bfloat16 (avx512_bf16/AMX), else "fp32"
+        (see :mod:`interprior.body_models.lbs`). The torch backend is always float32.
         """
         from interprior.body_models.lbs import SkinningCache, lbs_cpu, lbs_torch
 
@@ -219,7 +224,8 @@ class BodyModel:
             backend = "cpu" if device == "cpu" else "torch"
         kw = dict(pose_correctives=pose_correctives, chunk=chunk)
         if backend == "cpu":
-            return lbs_cpu(self._skin, pose, trans, v_shaped, rest, self.parents, **kw)
+            return lbs_cpu(self._skin, pose, trans, v_shaped, rest, self.parents,
+                           corrective_precision=corrective_precision, **kw)
         if backend == "torch":
             return lbs_torch(self._skin, pose, trans, v_shaped, rest, self.parents, device=device, **kw)
         raise ValueError(f"backend must be 'auto', 'cpu' or 'torch', got {backend!r}")

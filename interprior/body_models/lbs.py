@@ -1,12 +1,31 @@
-"""Full-vertex path: linear blend skinning equal to smplx's ``lbs`` (float32), batched over frames.
+"""Full-vertex path: linear blend skinning equal to smplx's ``lbs``, batched over frames.
 
-Two implementations (same maths as ``smplx.lbs.lbs``; tests check both against smplx to 1e-5 m):
+Two implementations (same maths as ``smplx.lbs.lbs``; tests check both against smplx):
 
-* ``lbs_cpu`` — numpy: rigid transforms from our FK kernel, pose correctives as one float32 GEMM, skinning as
+* ``lbs_cpu`` — rigid transforms from our FK kernel, pose correctives as one GEMM per chunk of frames, skinning as
   **sparse** (SMPL-family weights have a handful of non-zeros per vertex: smplx's dense ``W @ A`` costs V·J·16
-  multiply-adds per frame, the sparse form V·nnz·12), fused with the vertex transform in a numba kernel
-  (fallback without numba: scipy CSR product + einsum).
+  multiply-adds per frame, the sparse form V·nnz·12) in a numba kernel that also adds the correctives and the
+  translation (fallback without numba: scipy CSR product + einsum).
 * ``lbs_torch`` — torch, dense like smplx (``batch_rigid_transform``), for CUDA devices.
+
+Pose-corrective precision (``corrective_precision``), measured with ``benchmarks/bench_body_models.py`` on one
+core of the 2-core AMD EPYC (Zen 4, avx512_bf16, no AMX) this project runs on — SMPL-X full pose, 486 × 31,425
+GEMM per frame (30.5 MFLOP), which is ~70 % of the vertex cost in float32:
+
+* ``"fp32"`` — exact float32 (numpy sgemm; torch's fp32 matmul, MKL on this AMD CPU, was 1.5x slower). ~300 µs
+  per frame for the GEMM alone, so full-pose SMPL-X cannot reach 5k frames/s on one core in float32.
+* ``"bf16"`` — posedirs and pose features rounded to bfloat16, products accumulated in float32 by oneDNN
+  (``torch.mm`` on bfloat16 tensors: native ``vdpbf16ps``/AMX), the corrective rounded once to bfloat16 on output
+  (torch's CPU matmul has no float32-output variant for bfloat16 inputs; MKL's ``cblas_gemm_bf16bf16f32`` does,
+  but it runs 3.5x slower than oneDNN here), then added to the float32 rest shape in the skinning kernel. ~2x
+  faster than fp32. Error: each of the three roundings is <= 2^-9 relative, so the vertex error is < 0.4 % of the
+  pose-corrective offset, typically 0.1-0.2 %: ~10 µm on the synthetic model (mm-scale correctives), and for
+  cm-scale correctives (real SMPL-X, bent knees/elbows: 1-3 cm) 20-60 µm, <= 0.1 mm (the bound the tests check
+  against smplx with posedirs scaled to 1 cm per unit feature). The rigid part of LBS stays float32.
+* ``"auto"`` (default) — ``"bf16"`` where the CPU has native bfloat16 dot products (avx512_bf16 or AMX: without
+  them oneDNN emulates bf16 and it is slower than fp32), else ``"fp32"``. The torch (CUDA) path is always fp32.
+
+Dropping identity joints from the GEMM (``SkinningCache.active``) is exact and applies to both precisions.
 
 Inputs: ``pose`` (T, J, 3) axis-angle rad (hand mean already added); ``trans`` (T, 3) m; ``v_shaped`` (V, 3) and
 ``rest`` (J, 3) m for the subject's betas, model canonical frame. Outputs vertices (T, V, 3) and joints (T, J, 3),
@@ -15,79 +34,295 @@ float32 metres, in the parameters' frame.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from interprior.body_models.kinematics import forward_kinematics
 from interprior.geometry.rotations import axis_angle_to_matrix, quat_to_matrix
 
+PRECISIONS = ("auto", "fp32", "bf16")
+
+try:  # the fused kernel needs numba; without it lbs_cpu uses scipy + einsum
+    import numba
+except ImportError:  # pragma: no cover - exercised by monkeypatching _skin_kernel
+    numba = None
+
+
+@lru_cache(maxsize=1)
+def native_bf16() -> bool:
+    """True when this CPU has native bfloat16 dot products (avx512_bf16 or AMX) usable by torch/oneDNN."""
+    try:
+        import torch
+
+        return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    except Exception:  # noqa: BLE001 - no torch, or a torch without these probes
+        return False
+
+
+def resolve_precision(precision: str) -> str:
+    """``"auto"`` -> ``"bf16"`` on CPUs with native bfloat16, else ``"fp32"``; validates the name."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"corrective_precision must be one of {PRECISIONS}, got {precision!r}")
+    if precision == "auto":
+        return "bf16" if native_bf16() else "fp32"
+    return precision
+
+
+BLOCK = 16  # vertices per skinning block (SIMD width of the fused kernel; 16 and 32 measured equal, 64 slower)
+TILE_BLOCKS = 32  # blocks per corrective-GEMM tile: 512 vertices; a 256-frame bf16 tile (768 KB) stays in L2
+
 
 class SkinningCache:
-    """Per-model constant operands (float32 posedirs, CSR weights, torch copies per device)."""
+    """Per-model constant operands: posedirs (float32, and block-planar float32/bfloat16 copies for the CPU
+    kernel), CSR weights, per-block joint lists, torch copies per device.
+
+    Block-planar layout: vertices in blocks of ``BLOCK``; block ``b`` holds the x of its 16 vertices, then the y,
+    then the z (48 values; the last block zero-padded). The corrective GEMM writes its output in this layout (its
+    columns are permuted once here), so the kernel loads contiguous vectors per coordinate.
+    """
 
     def __init__(self, posedirs: np.ndarray, weights: np.ndarray):
         import scipy.sparse
 
-        self.posedirs32 = np.ascontiguousarray(posedirs, dtype=np.float32)  # (P, 3V)
+        self.posedirs32 = np.ascontiguousarray(posedirs, dtype=np.float32)  # (P, 3V), smplx layout
         self.weights = np.asarray(weights, dtype=np.float64)
         self.weights_csr = scipy.sparse.csr_matrix(self.weights.astype(np.float32))  # (V, J)
         self.torch: dict = {}
-        self._active: tuple[bytes, np.ndarray] | None = None
+        V = self.weights.shape[0]
+        self.n_blocks = -(-V // BLOCK)
+        pos = np.arange(self.n_blocks * 3 * BLOCK)
+        v = (pos // (3 * BLOCK)) * BLOCK + pos % BLOCK
+        self.planar_cols = np.where(v < V, 3 * v + (pos // BLOCK) % 3, -1)  # planar position -> smplx column
+        self.planar_pos = np.argsort(np.where(self.planar_cols < 0, np.iinfo(np.int64).max, self.planar_cols),
+                                     kind="stable")[:3 * V]  # smplx column -> planar position
+        self._bases: dict[str, object] = {}
+        self._active: dict[str, tuple[bytes, object]] = {}
+        # per block: the union of the joints that skin its vertices, with dense (16,) weight rows (0 = unused)
+        Wp = np.zeros((self.n_blocks * BLOCK, self.weights.shape[1]), np.float32)
+        Wp[:V] = self.weights
+        Wb = Wp.reshape(self.n_blocks, BLOCK, -1)
+        used = np.any(Wb != 0, axis=1)  # (n_blocks, J)
+        self.block_ptr = np.concatenate([[0], np.cumsum(used.sum(1))]).astype(np.int64)
+        blk, joint = np.nonzero(used)
+        self.block_joints = joint.astype(np.int64)
+        self.block_weights = np.ascontiguousarray(Wb[blk, :, joint]).reshape(-1)  # (n_pairs * 16,)
 
-    def active(self, feat: np.ndarray, n_joints: int) -> tuple[np.ndarray, np.ndarray]:
+    def planar(self, x: np.ndarray) -> np.ndarray:
+        """(..., 3V) smplx-interleaved -> (..., n_blocks·48) block-planar (zero padding)."""
+        out = np.zeros(x.shape[:-1] + (self.planar_cols.size,), x.dtype)
+        valid = self.planar_cols >= 0
+        out[..., valid] = x[..., self.planar_cols[valid]]
+        return out
+
+    def basis(self, precision: str):
+        """The full corrective basis (P, n_blocks·48) block-planar: numpy float32 or torch bfloat16."""
+        if precision not in self._bases:
+            b = self.planar(self.posedirs32)
+            if precision == "bf16":
+                import torch
+
+                b = torch.from_numpy(b).to(torch.bfloat16)
+            self._bases[precision] = b
+        return self._bases[precision]
+
+    def active(self, feat: np.ndarray, n_joints: int, precision: str = "fp32") -> tuple[np.ndarray, object]:
         """Drop the pose-feature columns of joints at identity in the whole chunk (exact: their feature is 0).
 
         Datasets with zero hands/jaw/eyes (OMOMO, most SMPL-X body-only fits) then multiply 189 instead of 486
-        columns. The gathered basis is cached for the last mask seen.
+        columns. The gathered basis is cached per precision for the last mask seen.
         """
         used = np.any(feat.reshape(feat.shape[0], n_joints, 9) != 0, axis=(0, 2))
+        full = self.basis(precision)
         if used.all():
-            return feat, self.posedirs32
+            return feat, full
         cols = np.repeat(used, 9)
         key = used.tobytes()
-        if self._active is None or self._active[0] != key:
-            self._active = (key, np.ascontiguousarray(self.posedirs32[cols]))
-        return np.ascontiguousarray(feat[:, cols]), self._active[1]
+        hit = self._active.get(precision)
+        if hit is None or hit[0] != key:
+            sub = np.ascontiguousarray(full[cols]) if precision == "fp32" else full[np.nonzero(cols)[0]].contiguous()
+            hit = self._active[precision] = (key, sub)
+        return np.ascontiguousarray(feat[:, cols]), hit[1]
+
+
+def corrective_offsets(cache: SkinningCache, feat: np.ndarray, n_joints: int, precision: str,
+                       blocks: tuple[int, int] | None = None) -> np.ndarray:
+    """Pose-blend-shape offsets ``feat (n, 9·n_joints) @ posedirs`` -> (n, 48·n_blocks) block-planar, m.
+
+    ``"fp32"``: float32. ``"bf16"``: the raw bfloat16 bits as uint16 (the skinning kernel widens them;
+    :func:`bf16_to_f32` for other uses). ``feat`` is ``R_j - I`` of the non-root joints, row-major, float32.
+    ``blocks`` (b0, b1): only the columns of vertex blocks b0..b1 (exclusive).
+    """
+    feat, basis = cache.active(feat, n_joints, precision)
+    return _corrective_gemm(feat, basis, precision, *(blocks or (0, cache.n_blocks)))
+
+
+def _corrective_gemm(feat, basis, precision: str, b0: int, b1: int) -> np.ndarray:
+    cols = slice(3 * BLOCK * b0, 3 * BLOCK * b1)
+    if precision == "fp32":
+        return feat @ basis[:, cols]  # numpy sgemm: 1.5x torch's (MKL) fp32 matmul on this CPU
+    import torch
+
+    out = torch.mm(torch.from_numpy(feat).to(torch.bfloat16), basis[:, cols])  # oneDNN bf16, fp32 accumulation
+    return out.view(torch.int16).numpy().view(np.uint16)
+
+
+def bf16_to_f32(bits: np.ndarray) -> np.ndarray:
+    """bfloat16 bit patterns (uint16) -> float32 (exact widening: the upper half of the float32 word)."""
+    return (bits.astype(np.uint32) << 16).view(np.float32)
+
+
+if numba is not None:
+    @numba.njit(cache=True, fastmath=True, nogil=True)
+    def _skin_blocks(A, vsb, corr32, corr16, mode, blk0, blk1, bptr, bjoints, bw, trans, out3, nbw):  # pragma: no cover
+        """Sparse LBS with the correctives added: out[t, v] = sum_k w_vk (R_k (vs_v + c_tv) + t_k) + trans[t].
+
+        Per frame and block of 16 vertices: the blended (3, 4) transform of each vertex, SIMD across the block,
+        over the union of the block's joints (A entries broadcast, no gathers; ~2 joints per block on SMPL-X);
+        then the vertex transform, for blocks ``blk0`` to ``blk1`` (exclusive). ``A`` (n, J, 12) float32 rows of the rest->posed transforms; ``vsb``
+        block-planar shaped rest vertices; correctives per ``mode``: 0 none, 1 ``corr32`` (n, n_blocks·48)
+        float32, 2 ``corr16`` the same as bfloat16 bits, holding the columns of blocks ``blk0..blk1``; blocks: ``bptr`` (n_blocks+1,), ``bjoints``, ``bw``
+        (flat, 16 weights per (block, joint)); ``trans`` (n, 3); ``out3`` (n, V, 3) float32. ``nbw`` must equal
+        ``BLOCK``: passed at run time because LLVM's loop vectoriser handles these loops, while with a constant
+        trip count they are unrolled first and then left scalar (measured: 2.5x slower).
+        """
+        n = A.shape[0]
+        V = out3.shape[1]
+        out = out3.reshape(n, 3 * V)
+        M = np.empty(12 * BLOCK, np.float32)
+        xb = np.empty(3 * BLOCK, np.uint32)
+        X = xb.view(np.float32)
+        O = np.empty(3 * BLOCK, np.float32)
+        for t in range(n):
+            At = A[t]
+            ot = out[t]
+            tx = trans[t, 0]
+            ty = trans[t, 1]
+            tz = trans[t, 2]
+            for blk in range(blk0, blk1):
+                q0 = bptr[blk]
+                for q in range(q0, bptr[blk + 1]):
+                    j = bjoints[q]
+                    a0 = At[j, 0]
+                    a1 = At[j, 1]
+                    a2 = At[j, 2]
+                    a3 = At[j, 3]
+                    a4 = At[j, 4]
+                    a5 = At[j, 5]
+                    a6 = At[j, 6]
+                    a7 = At[j, 7]
+                    a8 = At[j, 8]
+                    a9 = At[j, 9]
+                    a10 = At[j, 10]
+                    a11 = At[j, 11]
+                    wo = q * BLOCK
+                    if q == q0:  # the first joint initialises the blend (saves zeroing M: ~10 %)
+                        for i in range(nbw):
+                            w = bw[wo + i]
+                            M[i] = w * a0
+                            M[BLOCK + i] = w * a1
+                            M[2 * BLOCK + i] = w * a2
+                            M[3 * BLOCK + i] = w * a3
+                            M[4 * BLOCK + i] = w * a4
+                            M[5 * BLOCK + i] = w * a5
+                            M[6 * BLOCK + i] = w * a6
+                            M[7 * BLOCK + i] = w * a7
+                            M[8 * BLOCK + i] = w * a8
+                            M[9 * BLOCK + i] = w * a9
+                            M[10 * BLOCK + i] = w * a10
+                            M[11 * BLOCK + i] = w * a11
+                        continue
+                    for i in range(nbw):
+                        w = bw[wo + i]
+                        M[i] += w * a0
+                        M[BLOCK + i] += w * a1
+                        M[2 * BLOCK + i] += w * a2
+                        M[3 * BLOCK + i] += w * a3
+                        M[4 * BLOCK + i] += w * a4
+                        M[5 * BLOCK + i] += w * a5
+                        M[6 * BLOCK + i] += w * a6
+                        M[7 * BLOCK + i] += w * a7
+                        M[8 * BLOCK + i] += w * a8
+                        M[9 * BLOCK + i] += w * a9
+                        M[10 * BLOCK + i] += w * a10
+                        M[11 * BLOCK + i] += w * a11
+                base = blk * 3 * BLOCK
+                cbase = (blk - blk0) * 3 * BLOCK
+                if mode == 2:
+                    ct = corr16[t]
+                    for i in range(3 * nbw):
+                        xb[i] = np.uint32(ct[cbase + i]) << 16
+                    for i in range(3 * nbw):
+                        X[i] += vsb[base + i]
+                elif mode == 1:
+                    c32 = corr32[t]
+                    for i in range(3 * nbw):
+                        X[i] = vsb[base + i] + c32[cbase + i]
+                else:
+                    for i in range(3 * nbw):
+                        X[i] = vsb[base + i]
+                for i in range(nbw):
+                    px = X[i]
+                    py = X[BLOCK + i]
+                    pz = X[2 * BLOCK + i]
+                    O[3 * i] = M[i] * px + M[BLOCK + i] * py + M[2 * BLOCK + i] * pz + M[3 * BLOCK + i] + tx
+                    O[3 * i + 1] = (M[4 * BLOCK + i] * px + M[5 * BLOCK + i] * py + M[6 * BLOCK + i] * pz
+                                    + M[7 * BLOCK + i] + ty)
+                    O[3 * i + 2] = (M[8 * BLOCK + i] * px + M[9 * BLOCK + i] * py + M[10 * BLOCK + i] * pz
+                                    + M[11 * BLOCK + i] + tz)
+                v0 = blk * BLOCK
+                m3 = 3 * min(BLOCK, V - v0)
+                for i in range(m3):
+                    ot[3 * v0 + i] = O[i]
 
 
 def _skin_kernel():
-    try:
-        from interprior.body_models._fk_numba import skin_kernel
-    except ImportError:
-        return None
-    return skin_kernel
+    return None if numba is None else _skin_blocks
 
 
-def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_correctives=True, chunk=256):
+def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_correctives=True, chunk=256,
+            corrective_precision="auto"):
+    """CPU LBS (see module docstring): vertices (T, V, 3), joints (T, J, 3), float32 m."""
+    precision = resolve_precision(corrective_precision)
     pose = np.asarray(pose, dtype=np.float64)
     T, J, _ = pose.shape
     V = v_shaped.shape[0]
     tr = np.zeros((T, 3)) if trans is None else np.asarray(trans, dtype=np.float64)
     verts = np.empty((T, V, 3), dtype=np.float32)
     joints_out = np.empty((T, J, 3), dtype=np.float32)
-    vs32 = v_shaped.astype(np.float32)
-    rest32 = np.asarray(rest, dtype=np.float64)
+    vs32 = np.ascontiguousarray(v_shaped, dtype=np.float32)
+    vsb = cache.planar(vs32.reshape(-1))
+    rest64 = np.asarray(rest, dtype=np.float64)
     eye = np.eye(3, dtype=np.float32)
+    kernel = _skin_kernel()
+    empty32, empty16 = np.zeros((1, 1), np.float32), np.zeros((1, 1), np.uint16)
     for s in range(0, T, chunk):
         p = pose[s:s + chunk]
         n = p.shape[0]
-        joints, gq = forward_kinematics(p, rest32, parents, None, dtype=np.float64)
+        joints, gq = forward_kinematics(p, rest64, parents, None, dtype=np.float64)
         Rg = quat_to_matrix(gq).astype(np.float32)  # (n, J, 3, 3) global rotations
-        tA = joints.astype(np.float32) - np.einsum("njab,jb->nja", Rg, rest32.astype(np.float32))
+        tA = joints.astype(np.float32) - np.einsum("njab,jb->nja", Rg, rest64.astype(np.float32))
         A = np.concatenate([Rg, tA[..., None]], axis=-1)  # (n, J, 3, 4): x -> R x + t (rest frame -> posed)
+        feat = basis = None
         if pose_correctives:
-            feat = (axis_angle_to_matrix(p[:, 1:]).astype(np.float32) - eye).reshape(n, -1)
-            feat, basis = cache.active(feat, J - 1)
-            vp = vs32[None] + (feat @ basis).reshape(n, V, 3)  # numpy sgemm: 2x torch's here
-        else:
-            vp = np.broadcast_to(vs32, (n, V, 3))
-        off = tr[s:s + n].astype(np.float32)
-        kernel = _skin_kernel()
-        if kernel is not None:  # fused sparse skinning (numba)
-            W = cache.weights_csr
-            out = np.empty((n, V, 3), dtype=np.float32)
-            kernel(np.ascontiguousarray(A.reshape(n, J, 12)), vp, W.indptr, W.indices, W.data, off, out)
-            verts[s:s + n] = out
+            feat = np.ascontiguousarray((axis_angle_to_matrix(p[:, 1:]).astype(np.float32) - eye).reshape(n, -1))
+            feat, basis = cache.active(feat, J - 1, precision)
+        off = np.ascontiguousarray(tr[s:s + n], dtype=np.float32)
+        if kernel is not None:  # fused block-sparse skinning + corrective add (numba), tile by tile
+            A12 = np.ascontiguousarray(A.reshape(n, J, 12))
+            mode = 0 if feat is None else (1 if precision == "fp32" else 2)
+            for b0 in range(0, cache.n_blocks, TILE_BLOCKS):
+                b1 = min(cache.n_blocks, b0 + TILE_BLOCKS)
+                corr = None if feat is None else _corrective_gemm(feat, basis, precision, b0, b1)
+                kernel(A12, vsb, corr if mode == 1 else empty32, corr if mode == 2 else empty16, mode, b0, b1,
+                       cache.block_ptr, cache.block_joints, cache.block_weights, off, verts[s:s + n], BLOCK)
         else:  # scipy CSR product + per-vertex transform
+            corr = None if feat is None else _corrective_gemm(feat, basis, precision, 0, cache.n_blocks)
+            if corr is None:
+                vp = np.broadcast_to(vs32, (n, V, 3))
+            else:
+                c = corr if corr.dtype == np.float32 else bf16_to_f32(corr)
+                vp = vs32[None] + c[:, cache.planar_pos].reshape(n, V, 3)
             A12 = np.ascontiguousarray(A.transpose(1, 0, 2, 3).reshape(J, n * 12))
             Tv = (cache.weights_csr @ A12).reshape(V, n, 3, 4)
             out = np.einsum("vnij,vnj->vni", Tv[..., :3], vp.transpose(1, 0, 2)) + Tv[..., 3]
