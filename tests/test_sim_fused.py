@@ -94,6 +94,7 @@ def test_fused_goal_tokens_equal_torch(b, task):
     mh = masks.human[..., None].expand(-1, -1, -1, 12)
     hum = goal[..., : 12 * b].unflatten(-1, (b, 12))
     assert torch.all(hum[~mh] == 0) and torch.equal(hum[mh], full[..., : 12 * b].unflatten(-1, (b, 12))[mh])
+    assert (goal is full) == (task == "full")  # all revealed: the masked tokens are the full ones, written once
 
 
 @pytest.mark.parametrize("b", [52, 39])

@@ -42,7 +42,7 @@ _F2A, _F3A = "float32[:, :]", "float32[:, :, :]"
 _STATE = ", ".join([_F3A] * 4 + [_F2A] * 4 + [_F3A, _F2A, _F2A])
 _OBS_SIG = f"void({_STATE}, float32[:, ::1])"
 _GOAL_SIG = (f"void({_STATE}, {_STATE}, int64[:, :], boolean[:, :, :], boolean[:, :, :], boolean[:, :], int64[:, :], "
-             "float32[:, :, ::1], float32[:, :, ::1])")
+             "float32[:, :, ::1], float32[:, :, ::1], boolean)")
 
 
 @numba.njit(inline="always")
@@ -166,15 +166,21 @@ def observation_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc, out):  # prag
         row[o_obj + 14] = oa[n, 2]
 
 
+@numba.njit(inline="always")
+def _put3(row, k, x, y, z, m):  # pragma: no cover - compiled
+    row[k], row[k + 1], row[k + 2] = x * m, y * m, z * m
+
+
 @numba.njit(_GOAL_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                 rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
-                index, mask_h, mask_i, mask_o, offsets, goal, full):  # pragma: no cover - compiled
+                index, mask_h, mask_i, mask_o, offsets, goal, full, masked):  # pragma: no cover - compiled
     """Masked and full goal tokens (N, G, 19 B + 14) float32, gathering the goal frames from a reference library.
 
     Current state: as :func:`observation_kernel` (N, ...).  Library (prefix ``r``): the same fields with leading dim
     F (frames).  ``index`` (N, G) int64 frame of each goal; masks (N, G, B), (N, G, B), (N, G) bool (True =
-    revealed); ``offsets`` (N, G) int64 frames.  Equal to ``goal_tokens(goal_residual(lib[index], cur), masks,
+    revealed); ``offsets`` (N, G) int64 frames; ``masked`` False skips the masked tokens (``goal`` is not written:
+    with all-revealed masks it equals ``full``).  Equal to ``goal_tokens(goal_residual(lib[index], cur), masks,
     offsets)``: residuals Delta(y_goal, x_t) (differences; log map of q_goal q_cur^-1) in x_t's heading frame.
     """
     n_env, n_goal, nb = index.shape[0], index.shape[1], bp.shape[1]
@@ -187,60 +193,57 @@ def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
             fr = full[n, g]
             mr = goal[n, g]
             for b in range(nb):
-                m = _F1 if mask_h[n, g, b] else _F0
-                k = 12 * b
+                # human: dpos, drot (log map), dlin_vel, dang_vel, each rotated into the heading frame
                 x, y = rbp[f, b, 0] - bp[n, b, 0], rbp[f, b, 1] - bp[n, b, 1]
-                z = rbp[f, b, 2] - bp[n, b, 2]
-                u, v = c * x + s * y, c * y - s * x
-                fr[k], fr[k + 1], fr[k + 2] = u, v, z
-                mr[k], mr[k + 1], mr[k + 2] = u * m, v * m, z * m
+                p0, p1, p2 = c * x + s * y, c * y - s * x, rbp[f, b, 2] - bp[n, b, 2]
                 x, y, z = _log_rel(rbq[f, b, 0], rbq[f, b, 1], rbq[f, b, 2], rbq[f, b, 3],
                                    bq[n, b, 0], bq[n, b, 1], bq[n, b, 2], bq[n, b, 3])
-                u, v = c * x + s * y, c * y - s * x
-                fr[k + 3], fr[k + 4], fr[k + 5] = u, v, z
-                mr[k + 3], mr[k + 4], mr[k + 5] = u * m, v * m, z * m
+                r0, r1, r2 = c * x + s * y, c * y - s * x, z
                 x, y = rbl[f, b, 0] - bl[n, b, 0], rbl[f, b, 1] - bl[n, b, 1]
-                z = rbl[f, b, 2] - bl[n, b, 2]
-                u, v = c * x + s * y, c * y - s * x
-                fr[k + 6], fr[k + 7], fr[k + 8] = u, v, z
-                mr[k + 6], mr[k + 7], mr[k + 8] = u * m, v * m, z * m
+                l0, l1, l2 = c * x + s * y, c * y - s * x, rbl[f, b, 2] - bl[n, b, 2]
                 x, y = rba[f, b, 0] - ba[n, b, 0], rba[f, b, 1] - ba[n, b, 1]
-                z = rba[f, b, 2] - ba[n, b, 2]
-                u, v = c * x + s * y, c * y - s * x
-                fr[k + 9], fr[k + 10], fr[k + 11] = u, v, z
-                mr[k + 9], mr[k + 10], mr[k + 11] = u * m, v * m, z * m
-                fr[o_mh + b] = _F1
-                mr[o_mh + b] = m
-                mi = _F1 if mask_i[n, g, b] else _F0
-                k = o_int + 5 * b
+                a0, a1, a2 = c * x + s * y, c * y - s * x, rba[f, b, 2] - ba[n, b, 2]
+                # interaction: dvec (rotated), ddist, dcontact
                 x, y = rbv[f, b, 0] - bv[n, b, 0], rbv[f, b, 1] - bv[n, b, 1]
-                z = rbv[f, b, 2] - bv[n, b, 2]
-                u, v = c * x + s * y, c * y - s * x
+                v0, v1, v2 = c * x + s * y, c * y - s * x, rbv[f, b, 2] - bv[n, b, 2]
                 d, e = rbd[f, b] - bd[n, b], rbc[f, b] - bc[n, b]
-                fr[k], fr[k + 1], fr[k + 2], fr[k + 3], fr[k + 4] = u, v, z, d, e
-                mr[k], mr[k + 1], mr[k + 2], mr[k + 3], mr[k + 4] = u * mi, v * mi, z * mi, d * mi, e * mi
-                fr[o_mi + b] = _F1
-                mr[o_mi + b] = mi
-            m = _F1 if mask_o[n, g] else _F0
-            x, y, z = rop[f, 0] - op[n, 0], rop[f, 1] - op[n, 1], rop[f, 2] - op[n, 2]
-            u, v = c * x + s * y, c * y - s * x
-            fr[o_obj], fr[o_obj + 1], fr[o_obj + 2] = u, v, z
-            mr[o_obj], mr[o_obj + 1], mr[o_obj + 2] = u * m, v * m, z * m
+                k, ki = 12 * b, o_int + 5 * b
+                _put3(fr, k, p0, p1, p2, _F1)
+                _put3(fr, k + 3, r0, r1, r2, _F1)
+                _put3(fr, k + 6, l0, l1, l2, _F1)
+                _put3(fr, k + 9, a0, a1, a2, _F1)
+                _put3(fr, ki, v0, v1, v2, _F1)
+                fr[ki + 3], fr[ki + 4] = d, e
+                fr[o_mh + b], fr[o_mi + b] = _F1, _F1
+                if masked:
+                    m = _F1 if mask_h[n, g, b] else _F0
+                    _put3(mr, k, p0, p1, p2, m)
+                    _put3(mr, k + 3, r0, r1, r2, m)
+                    _put3(mr, k + 6, l0, l1, l2, m)
+                    _put3(mr, k + 9, a0, a1, a2, m)
+                    mi = _F1 if mask_i[n, g, b] else _F0
+                    _put3(mr, ki, v0, v1, v2, mi)
+                    mr[ki + 3], mr[ki + 4] = d * mi, e * mi
+                    mr[o_mh + b], mr[o_mi + b] = m, mi
+            # object: the same four 3-vectors
+            x, y = rop[f, 0] - op[n, 0], rop[f, 1] - op[n, 1]
+            p0, p1, p2 = c * x + s * y, c * y - s * x, rop[f, 2] - op[n, 2]
             x, y, z = _log_rel(roq[f, 0], roq[f, 1], roq[f, 2], roq[f, 3], oq[n, 0], oq[n, 1], oq[n, 2], oq[n, 3])
-            u, v = c * x + s * y, c * y - s * x
-            fr[o_obj + 3], fr[o_obj + 4], fr[o_obj + 5] = u, v, z
-            mr[o_obj + 3], mr[o_obj + 4], mr[o_obj + 5] = u * m, v * m, z * m
-            x, y, z = rol[f, 0] - ol[n, 0], rol[f, 1] - ol[n, 1], rol[f, 2] - ol[n, 2]
-            u, v = c * x + s * y, c * y - s * x
-            fr[o_obj + 6], fr[o_obj + 7], fr[o_obj + 8] = u, v, z
-            mr[o_obj + 6], mr[o_obj + 7], mr[o_obj + 8] = u * m, v * m, z * m
-            x, y, z = roa[f, 0] - oa[n, 0], roa[f, 1] - oa[n, 1], roa[f, 2] - oa[n, 2]
-            u, v = c * x + s * y, c * y - s * x
-            fr[o_obj + 9], fr[o_obj + 10], fr[o_obj + 11] = u, v, z
-            mr[o_obj + 9], mr[o_obj + 10], mr[o_obj + 11] = u * m, v * m, z * m
-            fr[o_mo] = _F1
-            mr[o_mo] = m
+            r0, r1, r2 = c * x + s * y, c * y - s * x, z
+            x, y = rol[f, 0] - ol[n, 0], rol[f, 1] - ol[n, 1]
+            l0, l1, l2 = c * x + s * y, c * y - s * x, rol[f, 2] - ol[n, 2]
+            x, y = roa[f, 0] - oa[n, 0], roa[f, 1] - oa[n, 1]
+            a0, a1, a2 = c * x + s * y, c * y - s * x, roa[f, 2] - oa[n, 2]
             off = np.float32(offsets[n, g])
-            fr[o_off] = off
-            mr[o_off] = off
-
+            _put3(fr, o_obj, p0, p1, p2, _F1)
+            _put3(fr, o_obj + 3, r0, r1, r2, _F1)
+            _put3(fr, o_obj + 6, l0, l1, l2, _F1)
+            _put3(fr, o_obj + 9, a0, a1, a2, _F1)
+            fr[o_mo], fr[o_off] = _F1, off
+            if masked:
+                m = _F1 if mask_o[n, g] else _F0
+                _put3(mr, o_obj, p0, p1, p2, m)
+                _put3(mr, o_obj + 3, r0, r1, r2, m)
+                _put3(mr, o_obj + 6, l0, l1, l2, m)
+                _put3(mr, o_obj + 9, a0, a1, a2, m)
+                mr[o_mo], mr[o_off] = m, off

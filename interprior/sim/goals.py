@@ -243,7 +243,8 @@ def library_goal_tokens(current: HoiState, library: HoiState, index: torch.Tenso
     ``full`` on the fused path).  ``offsets`` (N, G) frames.
 
     ``fused`` (default) runs the one-pass numba kernel where it applies (numba installed, float32 CPU tensors
-    without grad); else gathers ``library.index(index)`` and runs the torch kernels (the reference).
+    without grad); else gathers ``library.index(index)`` and runs the torch kernels (the reference).  On the fused
+    path with every mask bit revealed (task ``full``) ``goal`` *is* ``full`` (one tensor, written once).
     """
     k = fused_kernels() if fused else None
     cur = state_arrays(current) if k is not None else None
@@ -260,12 +261,14 @@ def library_goal_tokens(current: HoiState, library: HoiState, index: torch.Tenso
     if lib[0].shape[1] != nb or cur[0].shape[0] != n or shapes != [(n, g, nb), (n, g, nb), (n, g), (n, g)]:
         raise ValueError(f"library_goal_tokens: current {cur[0].shape[:2]} and library {lib[0].shape[:2]} (., bodies), "
                          f"index {(n, g)}; masks human/interaction/object and offsets have shapes {shapes}")
-    goal = torch.empty(n, g, 19 * nb + 14, dtype=torch.float32)
+    # every bit revealed (task "full", the expert's input): the masked tokens are the full ones, written once
+    revealed = bool(masks.human.all()) and bool(masks.interaction.all()) and bool(masks.object.all())
     full = torch.empty(n, g, 19 * nb + 14, dtype=torch.float32)
+    goal = full if revealed else torch.empty_like(full)
     as_np = lambda t, dt: np.ascontiguousarray(t.numpy(), dtype=dt)  # noqa: E731
     k.goal_kernel(*cur, *lib, as_np(index, np.int64), as_np(masks.human, np.bool_),
                   as_np(masks.interaction, np.bool_), as_np(masks.object, np.bool_), as_np(offsets, np.int64),
-                  goal.numpy(), full.numpy())
+                  goal.numpy(), full.numpy(), not revealed)
     return goal, full, token_residual(full, nb)
 
 
