@@ -12,7 +12,8 @@ Targets (issue 8): env >= 80 % of raw physics throughput; observation + reward <
 The kernel parts are timed twice in the same process, with the env's default fused numba kernels
 (:mod:`interprior.sim._fused_numba`) and with the torch reference kernels, so their ratio holds even on a loaded
 machine: state read (backend arrays -> torch + SDF lookup), x_t, goals (goal frame indices + task masks + residual
-+ masked and full tokens, i.e. ``env._observe`` minus x_t), reward + terminations.
++ masked and full tokens, i.e. ``env._observe`` minus x_t; task "random", and "full" as in Stage I), reward +
+terminations.
 
 Usage: ``python benchmarks/bench_sim.py [--quick] [--sizes 1024]``; prints a rich table and writes
 ``benchmarks/results/sim.json``.
@@ -113,6 +114,10 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         _, parts["goal" + tag] = timed(lambda: env._observe(state), steps)
         parts["goal" + tag] -= parts["obs" + tag]
     env._kernel = fused_kernel
+    task, env.cfg.task = env.cfg.task, "full"  # Stage I's goals: all revealed (masked tokens = full tokens)
+    _, parts["goal_full"] = timed(lambda: env._observe(state), steps)
+    parts["goal_full"] -= parts["obs"]
+    env.cfg.task = task
     _, read_cpu = timed(env.read_state, steps)
     _, rew_cpu = timed(lambda: env._rewards(state, tq, qv), steps)
     # raw physics: the same model, states and targets
@@ -141,6 +146,7 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         "reward_us": 1e6 * rew_cpu / es,
         "torch_obs_reward_us_per_env_step": 1e6 * parts["kern_torch"] / es,
         "torch_obs_xt_us": 1e6 * parts["obs_torch"] / es, "torch_goals_us": 1e6 * parts["goal_torch"] / es,
+        "goals_task_full_us": 1e6 * parts["goal_full"] / es, "task": env.cfg.task,
         "env_wall_s": env_wall, "raw_wall_s": raw_wall,
         "obs_dim": int(env.get_observations()["obs"].shape[-1]),
         "goal_shape": list(env.get_observations()["goal"].shape[1:]),
@@ -179,13 +185,14 @@ def main() -> None:
     table = Table(title="interprior sim: env-steps/s per core and µs per env-step (1 sim thread, torch 1 thread; "
                         "kernels fused numba, 'torch' = the torch reference kernels)")
     for col in ("case", "N", "raw mj_step /s", "env /s", "env/raw", "raw µs", "read µs", "x_t µs", "goals µs",
-                "reward µs", "all kernels µs", "torch x_t µs", "torch goals µs", "torch all µs"):
+                "reward µs", "all kernels µs", "goals µs (full)", "torch x_t µs", "torch goals µs", "torch all µs"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["case"], str(r["num_envs"]), f"{r['raw_env_steps_per_s_per_core']:,.0f}",
                       f"{r['env_env_steps_per_s_per_core']:,.0f}", f"{100 * r['env_fraction_of_raw']:.0f} %",
                       f"{r['raw_us_per_env_step']:.0f}", f"{r['read_state_us']:.1f}", f"{r['obs_xt_us']:.1f}",
                       f"{r['goals_us']:.1f}", f"{r['reward_us']:.1f}", f"{r['obs_reward_us_per_env_step']:.1f}",
+                      f"{r['goals_task_full_us']:.1f}",
                       f"{r['torch_obs_xt_us']:.1f}", f"{r['torch_goals_us']:.1f}",
                       f"{r['torch_obs_reward_us_per_env_step']:.1f}")
     Console(width=200).print(table)
