@@ -16,6 +16,8 @@ Conventions: positions in metres, rotations as wxyz quaternions or 3x3 matrices 
 
 from __future__ import annotations
 
+import collections
+import dataclasses
 import functools
 import hashlib
 import json
@@ -267,6 +269,24 @@ def canonical_object(
     (``x = R · scale·V + t``) becomes ``(G R Gᵀ, G (R c + t) + d)`` — see :func:`object_pose_to_canonical`.
     """
     G = np.eye(3) if G is None else np.asarray(G, dtype=np.float64)
+    key = (object_id, str(source), id(vertices), id(faces), np.shape(vertices), G.tobytes(), float(scale),
+           None if center is None else np.asarray(center, dtype=np.float64).tobytes())
+    hit = _CANON_CACHE.get(key)
+    if hit is not None and hit[2] is vertices and hit[3] is faces:  # many sequences share one mesh
+        _CANON_CACHE.move_to_end(key)
+        mesh, c = hit[0], hit[1]
+        return dataclasses.replace(mesh, attrs=dict(mesh.attrs), extra=dict(mesh.extra)), c.copy()
+    mesh, c = _canonical_object(object_id, vertices, faces, source, G, scale, center)
+    _CANON_CACHE[key] = (mesh, c, vertices, faces)  # the arrays are held so their ids stay theirs
+    while len(_CANON_CACHE) > 16:
+        _CANON_CACHE.popitem(last=False)
+    return dataclasses.replace(mesh, attrs=dict(mesh.attrs), extra=dict(mesh.extra)), c.copy()
+
+
+_CANON_CACHE: collections.OrderedDict = collections.OrderedDict()
+
+
+def _canonical_object(object_id, vertices, faces, source, G, scale, center) -> tuple[ObjectMesh, np.ndarray]:
     v = np.asarray(vertices, dtype=np.float64) * float(scale)
     c = v.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64) * float(scale)
     canon = (v - c) @ G.T

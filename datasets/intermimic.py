@@ -142,14 +142,15 @@ def split_tensor(arr: np.ndarray, path: str | Path) -> Tensor591:
 
 
 # ------------------------------------------------------------------------------------------ finger defect
+#: The wrist of each finger body in ``_FINGER_BODIES``.
+_FINGER_WRIST = np.array([INTERMIMIC_BODY_NAMES.index(f"{INTERMIMIC_BODY_NAMES[i][0]}_Wrist") for i in _FINGER_BODIES])
+
+
 def finger_defect(body_pos: np.ndarray) -> dict:
     """Detect mis-indexed finger positions (T, 52, 3) m: a finger body out of reach of its wrist, or a finger bone
     whose length changes over time. Returns ``{"defective": bool, "max_reach_m", "max_bone_std_m"}``."""
-    par = INTERMIMIC_PARENTS
-    wrist = {n: INTERMIMIC_BODY_NAMES.index(f"{n[0]}_Wrist") for n in INTERMIMIC_BODY_NAMES if n[0] in "LR"}
-    w_idx = np.array([wrist[INTERMIMIC_BODY_NAMES[i]] for i in _FINGER_BODIES])
-    reach = np.linalg.norm(body_pos[:, _FINGER_BODIES] - body_pos[:, w_idx], axis=-1).max()
-    bone = np.linalg.norm(body_pos[:, _FINGER_BODIES] - body_pos[:, par[_FINGER_BODIES]], axis=-1)
+    reach = np.linalg.norm(body_pos[:, _FINGER_BODIES] - body_pos[:, _FINGER_WRIST], axis=-1).max()
+    bone = np.linalg.norm(body_pos[:, _FINGER_BODIES] - body_pos[:, INTERMIMIC_PARENTS[_FINGER_BODIES]], axis=-1)
     std = bone.std(axis=0).max() if bone.shape[0] > 1 else 0.0
     return {
         "defective": bool(reach > FINGER_MAX_REACH_M or std > BONE_STD_TOL_M),
