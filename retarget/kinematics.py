@@ -234,3 +234,32 @@ def point_jacobian_rows(tree: KinematicTree, fk_rows: FkResult, body: torch.Tens
     cols = torch.cross(fk_rows.axis_w, pw[:, None] - fk_rows.anchor_w, dim=-1) * mask[..., None]
     jac[:, :, 6:] = cols.transpose(-1, -2)
     return jac
+
+
+def normal_jacobian_rows(tree: KinematicTree, fk: FkResult, t: torch.Tensor, body: torch.Tensor, pw: torch.Tensor,
+                         nrm: torch.Tensor, ac: torch.Tensor | None = None) -> torch.Tensor:
+    """``nrm . d(point)/dx`` (M, 6+D): the Jacobian of one scalar per row (a point's motion along a world
+    direction) without forming the (M, 3, 6+D) point Jacobian.  Row m: frame ``t[m]`` of ``fk`` (the full FK, not
+    gathered), point ``pw (M,3)`` m on body ``body (M,)``, direction ``nrm (M,3)``.  ``ac (N,D,3)`` optional
+    :func:`axis_cross_anchor` of ``fk`` (reused across calls).
+
+    Root translation: ``nrm``; root rotation vector: ``W' ((p - p_root) x nrm)`` with ``W = R_root J_r``;
+    hinge d: ``a_d . (p x nrm) - nrm . (a_d x c_d)`` (= ``nrm . a_d x (p - c_d)``) where d moves the body.
+    """
+    m, nd = pw.shape[0], tree.num_dofs
+    out = pw.new_empty(m, 6 + nd)
+    out[:, 0:3] = nrm
+    w = fk.rot[t, 0] @ fk.root_jr[t]  # (M,3,3)
+    rel = pw - fk.pos[t, 0]
+    out[:, 3:6] = (w * torch.cross(rel, nrm, dim=-1)[:, :, None]).sum(1)
+    if ac is None:
+        ac = axis_cross_anchor(fk)
+    pn = torch.cross(pw, nrm, dim=-1)
+    dof = torch.einsum("mdk,mk->md", fk.axis_w[t], pn) - torch.einsum("mdk,mk->md", ac[t], nrm)
+    out[:, 6:] = dof * tree.ancestors[body].to(pw.dtype)
+    return out
+
+
+def axis_cross_anchor(fk: FkResult) -> torch.Tensor:
+    """``a_d x c_d`` (N, D, 3) of the world hinge axes and anchors (for :func:`normal_jacobian_rows`)."""
+    return torch.cross(fk.axis_w, fk.anchor_w, dim=-1)

@@ -81,8 +81,9 @@ def robot_metrics(seq: Sequence, robot: RobotModel, grid=None) -> dict:
     """Metrics that need only the robot sequence (+ the object's SdfGrid, object frame, when given)."""
     h = seq.human
     fk = _fk(robot, seq)
-    pc = K.points_world(fk, robot.col_body, robot.col_local)  # (T,P,3)
-    low = pc[..., 2].min(1).values.numpy()
+    pc = K.points_world(fk, robot.col_body, robot.col_local)  # (T,P,3) swept-sphere centres
+    rad = robot.col_radius  # (P,) m: clearance = distance of the centre - radius
+    low = (pc[..., 2] - rad).min(1).values.numpy()
     out = {"frames": int(seq.num_frames)}
     out["pen_floor_frac"] = float(np.mean(low < -PEN_TOL))
     out["pen_floor_max_m"] = float(max(0.0, -low.min()))
@@ -90,7 +91,7 @@ def robot_metrics(seq: Sequence, robot: RobotModel, grid=None) -> dict:
         rot = torch.from_numpy(R.quat_to_matrix(np.asarray(seq.object.quat, np.float64)))
         local = (pc - torch.from_numpy(np.asarray(seq.object.pos, np.float64))[:, None]) @ rot
         sd, _ = sdf_function(grid)(local.reshape(-1, 3))
-        sdm = sd.reshape(pc.shape[:2]).min(1).values.numpy()
+        sdm = (sd.reshape(pc.shape[:2]) - rad).min(1).values.numpy()
         out["pen_object_frac"] = float(np.mean(sdm < -PEN_TOL))
         out["pen_object_max_m"] = float(max(0.0, -sdm.min()))
     q = np.asarray(h.dof_pos, np.float64)

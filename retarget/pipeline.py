@@ -71,7 +71,7 @@ def concat_problems(probs: list[SV.Problem]) -> SV.Problem:
     starts = np.cumsum([0] + lens[:-1])
     first = probs[0]
     kw |= {k: getattr(first, k) for k in ("kp_body", "kp_local", "kp_w", "sole_body", "sole_local", "hand_kp",
-                                          "col_body", "col_local", "self_pairs")}  # fmt: skip
+                                          "col_body", "col_local", "col_radius", "self_pairs")}  # fmt: skip
     with_obj = [p for p in probs if p.sdf is not None]
     if with_obj:
         eye = torch.eye(3, dtype=torch.float64)
@@ -79,17 +79,26 @@ def concat_problems(probs: list[SV.Problem]) -> SV.Problem:
                                    for p, n in zip(probs, lens, strict=True)])  # fmt: skip
         kw["obj_rot"] = torch.cat([p.obj_rot if p.sdf is not None else eye.expand(n, 3, 3)
                                    for p, n in zip(probs, lens, strict=True)])  # fmt: skip
-        owner = torch.from_numpy(np.repeat(np.arange(len(probs)), lens))
+        bounds = torch.as_tensor(np.r_[starts, sum(lens)])
         fns = [p.sdf for p in probs]
 
         def sdf(points: torch.Tensor, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-            sd = torch.full((len(points),), 1e3, dtype=torch.float64)
-            grad = torch.zeros(len(points), 3, dtype=torch.float64)
-            who = owner[frames]
+            """Each sequence's own SDF on its contiguous slice of the (frame-sorted) points."""
+            order = None
+            if len(frames) > 1 and not bool((frames[1:] >= frames[:-1]).all()):
+                order = torch.argsort(frames)
+                points, frames = points[order], frames[order]
+            sd = torch.full((len(points),), 1e3, dtype=points.dtype)
+            grad = torch.zeros(len(points), 3, dtype=points.dtype)
+            cut = torch.searchsorted(frames, bounds).tolist()
             for i, fn in enumerate(fns):
-                m = who == i
-                if fn is not None and m.any():
-                    sd[m], grad[m] = fn(points[m], frames[m])
+                a, b = cut[i], cut[i + 1]
+                if fn is not None and b > a:
+                    sd[a:b], grad[a:b] = fn(points[a:b], frames[a:b])
+            if order is not None:
+                inv = torch.empty_like(order)
+                inv[order] = torch.arange(len(order))
+                sd, grad = sd[inv], grad[inv]
             return sd, grad
 
         kw["sdf"] = sdf

@@ -41,6 +41,7 @@ class RobotModel:
     kp_local: torch.Tensor  # (K,3) m
     col_body: torch.Tensor  # (P,)
     col_local: torch.Tensor  # (P,3) m
+    col_radius: torch.Tensor  # (P,) m: swept-sphere radius of each sample (capsules, spheres; 0 on box faces)
     sole_body: torch.Tensor  # (F,)
     sole_local: torch.Tensor  # (F,S,3) m
     self_pairs: tuple[torch.Tensor, ...]  # (sphere body (Q,), centre (Q,3) m, radius (Q,) m, pair a (M,), pair b (M,))
@@ -81,11 +82,14 @@ def proxy_spheres(prims, tree: K.KinematicTree) -> tuple[np.ndarray, np.ndarray,
     return np.asarray(body, np.int64), np.concatenate(cen), np.concatenate(rad)
 
 
-def _surface(model, body_names: list[str], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+def _surface(model, body_names: list[str], spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Collision-surface samples ``(points (P,3) m body frame, body index (P,), radius (P,) m)``: capsules and
+    spheres are swept spheres (axis samples with the capsule radius), boxes surface points with radius 0
+    (:mod:`interprior.features.body_surface`).  A sample's clearance is ``distance(centre) - radius``."""
     from interprior.features.body_surface import surface_from_mjmodel
 
     surf = surface_from_mjmodel(model, body_names, spacing=spacing, min_points=4, max_points=48)
-    return surf.points.astype(np.float64), surf.body_index.astype(np.int64)
+    return surf.points.astype(np.float64), surf.body_index.astype(np.int64), surf.radius.astype(np.float64)
 
 
 @lru_cache(maxsize=4)
@@ -99,7 +103,7 @@ def load_robot(name: str = "g1", surface_spacing: float = 0.06) -> RobotModel:
     kmap = keypoint_map(emb.kind if emb.kind in ("g1",) else name)
     kp_body = torch.tensor([tree.body_index(k.robot_body) for k in kmap.keypoints])
     kp_local = torch.tensor([k.offset for k in kmap.keypoints], dtype=torch.float64)
-    pts, idx = _surface(model, list(tree.body_names), surface_spacing)
+    pts, idx, rad = _surface(model, list(tree.body_names), surface_spacing)
     sole_body = torch.tensor([tree.body_index(f[0]) for f in kmap.feet])
     sole_local = torch.tensor([f[1] for f in kmap.feet], dtype=torch.float64)
     sph_body, sph_c, sph_r = proxy_spheres(emb.collision_primitives(), tree)
@@ -120,7 +124,7 @@ def load_robot(name: str = "g1", surface_spacing: float = 0.06) -> RobotModel:
     rest = K.points_world(fk, kp_body, kp_local)[0].numpy().copy()
     rest[:, 2] -= float(sole_z)
     return RobotModel(name, model, tree, kmap, kp_body, kp_local, torch.from_numpy(idx), torch.from_numpy(pts),
-                      sole_body, sole_local, self_pairs, rest)  # fmt: skip
+                      torch.from_numpy(rad), sole_body, sole_local, self_pairs, rest)  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------------ object distances
@@ -162,8 +166,8 @@ def load_grid(path):
 
 
 def sdf_function(grid):
-    """Solver-side distance callable: object-frame points ``(M,3)`` float64 torch (and, unused here, their frame
-    indices ``(M,)``) -> ``(sd (M,), grad (M,3))``
+    """Solver-side distance callable: object-frame points ``(M,3)`` torch (and, unused here, their frame
+    indices ``(M,)``) -> ``(sd (M,), grad (M,3))`` in the points' dtype (the lookup itself is float32),
     with ``grad`` the unit outward gradient (from the nearest-surface vector: ``-sign(sd) vec/|vec|``)."""
     from interprior.geometry.sdf import query_sdf
 
@@ -172,8 +176,9 @@ def sdf_function(grid):
     def fn(points: torch.Tensor, frames: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         with torch.no_grad():
             sd, vec = query_sdf(g, points.to(torch.float32))
-        sd, vec = sd.to(torch.float64), vec.to(torch.float64)
         n = vec / (vec * vec).sum(-1, keepdim=True).sqrt().clamp(min=1e-9)
-        return sd, -torch.sign(sd)[:, None] * n
+        dt = points.dtype if points.is_floating_point() else torch.float64
+        return sd.to(dt), (-torch.sign(sd)[:, None] * n).to(dt)
 
     return fn
+

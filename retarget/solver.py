@@ -37,7 +37,7 @@ SdfFn = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]
 
 @dataclass
 class SolverConfig:
-    iterations: int = 8
+    iterations: int = 6
     warmup_iterations: int = 2  # keypoints only, before the stance anchors are frozen
     w_keypoint: float = 1.0
     w_stance: float = 25.0
@@ -45,6 +45,7 @@ class SolverConfig:
     w_hand: float = 4.0
     w_object: float = 20.0
     object_margin: float = 0.003  # m, clearance kept from the object surface
+    object_in_warmup: bool = True  # object term active from the first iteration (no deep embedding to undo)
     w_self: float = 10.0
     self_margin: float = 0.01  # m
     w_dof_prior: float = 0.03
@@ -58,6 +59,11 @@ class SolverConfig:
     limit_band: float = 0.02  # rad
     floor_projection: bool = True  # final hard floor: lift frames whose lowest collision sample is below z = 0
     cg_iterations: int = 15  # PCG iterations per Gauss-Newton step (8 during the warm-up)
+    refine_rounds: int = 3  # sparse object refinement rounds (interprior.retarget.refine), 0 = off
+    refine_iterations: int = 6  # Gauss-Newton iterations per round, only on frames still inside the object
+    refine_below: float = -0.007  # m: frames whose least clearance is below this are refined (metric: -0.01)
+    refine_pad: int = 2  # free frames on each side of a refined frame
+    refine_reseed: bool = True  # restart refined frames from the interpolation of their clean neighbours
     float32: bool = True  # kinematics and Jacobians in float32 (normal equations accumulate in float64)
 
 
@@ -69,7 +75,8 @@ class Problem:
     ``root_ref (T,3,3)``; ``stance (T,F)`` bool per foot, ``stance_drift (T,F,2)`` m the scaled source toe xy minus its
     stance-run mean (a planted foot may creep exactly as much as the source's does, under 1 cm/frame), ``sole_body (F,)``, ``sole_local (F,S,3)`` m;
     ``hand_kp (H,)`` keypoint index of each hand, ``hand_contact (T,H)`` bool, ``hand_target (T,H,3)`` m world;
-    ``col_body (P,)``, ``col_local (P,3)`` m: collision points; ``obj_pos (T,3)``, ``obj_rot (T,3,3)``, ``sdf``:
+    ``col_body (P,)``, ``col_local (P,3)`` m, ``col_radius (P,)`` m: collision samples (swept spheres: the clearance
+    of a sample is its centre's distance minus its radius; None = radius 0); ``obj_pos (T,3)``, ``obj_rot (T,3,3)``, ``sdf``:
     object pose and SDF (None: no object terms); ``self_pairs``: sphere proxies ``(body (Q,), centre (Q,3) m, radius (Q,) m)``
     and the pairs to keep apart ``(a (M,), b (M,))`` as sphere indices; ``x0 (T, 6+D)`` optional warm start.
     """
@@ -94,6 +101,9 @@ class Problem:
     obj_radius: float = 0.0  # m, bounding radius of the object about its frame origin (+ margin)
     self_pairs: tuple[torch.Tensor, ...] | None = None
     x0: torch.Tensor | None = None
+    col_radius: torch.Tensor | None = None  # (P,) m
+    stance_anchor: torch.Tensor | None = None  # (T,F,S,3) m sole targets given from the start (else from warm-up)
+    pin_w: torch.Tensor | None = None  # (T,) weight pulling every variable of a frame to x0 (refinement borders)
     starts: np.ndarray | None = None  # frame indices where a new sequence starts (batched sequences)
     info: dict = field(default_factory=dict)
 
@@ -254,7 +264,17 @@ def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torc
     torch.set_num_threads(1)
     try:
         dt = torch.float32 if cfg.float32 else torch.float64
-        x, log = _solve(K.tree_as(tree, dt), _cast(prob, dt), cfg)
+        tree_c, prob_c = K.tree_as(tree, dt), _cast(prob, dt)
+        x, log = _solve(tree_c, prob_c, cfg)
+        anchors = log.pop("stance_anchor")
+        if cfg.refine_rounds and prob_c.sdf is not None:
+            from interprior.retarget.refine import refine_object
+
+            x, log["refine"] = refine_object(tree_c, prob_c, cfg, x, anchors)
+        lift = torch.zeros(len(x), dtype=dt)
+        if cfg.floor_projection:
+            x, lift = _lift_above_floor(tree_c, x, prob_c)
+        log.update(floor_lift_max_m=float(lift.max()) if len(x) else 0.0, floor_lift_frames=int((lift > 0).sum()))
         return x.to(torch.float64), log
     finally:
         torch.set_num_threads(threads)
@@ -277,7 +297,7 @@ def _cast(prob: Problem, dtype: torch.dtype) -> Problem:
         fn = prob.sdf
 
         def sdf(points, frames):
-            sd, grad = fn(points.to(torch.float64), frames)
+            sd, grad = fn(points, frames)
             return sd.to(dtype), grad.to(dtype)
 
         out.sdf = sdf
@@ -298,11 +318,13 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
     sole_body = prob.sole_body.repeat_interleave(ns)
     sole_local = prob.sole_local.reshape(-1, 3)
     run = [_run_ids(prob.stance[:, f], prob.starts) for f in range(nf)]
+    rad = _radius(prob)
     log: list[float] = []
-    anchors = None
+    anchors = None if prob.stance_anchor is None else list(prob.stance_anchor.unbind(1))
     mv, ma = smoothness_weights(T, cfg.w_vel, cfg.w_acc, prob.starts)
     mv_t, ma_t = torch.from_numpy(mv), torch.from_numpy(ma)
     cg: list[int] = []
+    obj_log: list[tuple[int, float]] = []
     for _it in range(cfg.iterations):
         fk = K.forward(tree, x, prob.root_ref)
         ne = _Normal(T, n, DT)
@@ -315,7 +337,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         # of the sole points after the warm-up iterations (feet then follow the scaled source feet), frozen so
         # the rest is a fixed-target least-squares problem.
         ps = K.points_world(fk, sole_body, sole_local).reshape(T, nf, ns, 3)
-        if _it == cfg.warmup_iterations:
+        if anchors is None and _it == cfg.warmup_iterations:
             anchors = _stance_anchors(ps, run, prob.stance_drift)
         if anchors is not None:
             Js = K.point_jacobian(tree, fk, sole_body, ps.reshape(T, -1, 3)).reshape(T, nf, ns, 3, n)
@@ -324,31 +346,33 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
                 ne.add(((ps[:, f] - anchors[f]) * ww).reshape(T, -1), (Js[:, f] * ww[..., None]).reshape(T, -1, n))
         full = _it >= cfg.warmup_iterations  # warm-up: keypoints, hands and priors only
         # floor: every collision point above z = 0 (sparse active set)
-        pc = K.points_world(fk, prob.col_body, prob.col_local) if full else None
-        tt, pp = torch.nonzero(pc[..., 2] < 0.0, as_tuple=True) if full else (torch.zeros(0, dtype=torch.int64),) * 2
+        obj_on = prob.sdf is not None and (full or cfg.object_in_warmup)
+        pc = K.points_world(fk, prob.col_body, prob.col_local) if (full or obj_on) else None
+        tt, pp = torch.nonzero(pc[..., 2] < rad, as_tuple=True) if full else (torch.zeros(0, dtype=torch.int64),) * 2
+        ac = K.axis_cross_anchor(fk) if full or obj_on else None  # shared by the sparse directional rows
         if len(tt):
-            J = K.point_jacobian_rows(tree, K.take_frames(fk, tt), prob.col_body[pp], pc[tt, pp])
-            ne.add_rows(tt, cfg.w_floor * pc[tt, pp, 2], cfg.w_floor * J[:, 2])
+            ez = torch.zeros(len(tt), 3, dtype=DT)
+            ez[:, 2] = 1.0
+            Jz = K.normal_jacobian_rows(tree, fk, tt, prob.col_body[pp], pc[tt, pp], ez, ac)
+            ne.add_rows(tt, cfg.w_floor * (pc[tt, pp, 2] - rad[pp]), cfg.w_floor * Jz)
         # hand contact in the object frame
         if prob.hand_contact.any():
             ph = pk[:, prob.hand_kp]
             ww = cfg.w_hand * prob.hand_contact.to(DT)[..., None]
             ne.add(((ph - prob.hand_target) * ww).reshape(T, -1), (Jk[:, prob.hand_kp] * ww[..., None]).reshape(T, -1, n))
         # object non-penetration through the SDF (sparse active set)
-        if prob.sdf is not None and full:
+        if obj_on:
             local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot  # object frame, row vectors
-            near = torch.nonzero((local * local).sum(-1) < prob.obj_radius**2, as_tuple=True)
+            near = torch.nonzero((local * local).sum(-1) < (prob.obj_radius + float(rad.max())) ** 2, as_tuple=True)
             sd_near, grad_near = prob.sdf(local[near], near[0])
+            sd_near = sd_near - rad[near[1]]  # clearance of the swept sphere
             keep = sd_near < cfg.object_margin
             tt, pp = near[0][keep], near[1][keep]
-            sd = torch.zeros(T, pc.shape[1], dtype=DT)
-            grad = torch.zeros(T, pc.shape[1], 3, dtype=DT)
-            sd[tt, pp], grad[tt, pp] = sd_near[keep], grad_near[keep]
+            obj_log.append((len(tt), float(sd_near.min()) if len(sd_near) else 0.0))
             if len(tt):
-                J = K.point_jacobian_rows(tree, K.take_frames(fk, tt), prob.col_body[pp], pc[tt, pp])
-                nw = torch.einsum("mij,mj->mi", prob.obj_rot[tt], grad[tt, pp])  # world gradient
-                ne.add_rows(tt, cfg.w_object * (sd[tt, pp] - cfg.object_margin),
-                            cfg.w_object * torch.einsum("mi,min->mn", nw, J))
+                nw = torch.einsum("mij,mj->mi", prob.obj_rot[tt], grad_near[keep])  # world gradient
+                Jn = K.normal_jacobian_rows(tree, fk, tt, prob.col_body[pp], pc[tt, pp], nw, ac)  # d clearance/dx
+                ne.add_rows(tt, cfg.w_object * (sd_near[keep] - cfg.object_margin), cfg.w_object * Jn)
         # self-collision sphere pairs (sparse active set)
         if prob.self_pairs is not None and full:
             sb, sl, sr, ia, ib = prob.self_pairs
@@ -360,15 +384,17 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
             gap = dist - sr[ia] - sr[ib]
             tt, qq = torch.nonzero(gap < cfg.self_margin, as_tuple=True)
             if len(tt):
-                rows = K.take_frames(fk, tt)
                 u = dv[tt, qq] / dist[tt, qq, None]
-                Jd = torch.einsum("mi,min->mn", u, K.point_jacobian_rows(tree, rows, ab[qq], pa[tt, qq])
-                                  - K.point_jacobian_rows(tree, rows, bb[qq], pb[tt, qq]))
+                Jd = (K.normal_jacobian_rows(tree, fk, tt, ab[qq], pa[tt, qq], u, ac)
+                      - K.normal_jacobian_rows(tree, fk, tt, bb[qq], pb[tt, qq], u, ac))
                 ne.add_rows(tt, cfg.w_self * (gap[tt, qq] - cfg.self_margin), cfg.w_self * Jd)
         # joint-limit awareness: one-sided pull back inside [lo + band, hi - band] so the Gauss-Newton step
         # redistributes motion to free joints instead of pushing into a limit it will be clamped at
         over = torch.clamp(x[:, 6:] - (hi - cfg.limit_band), min=0) + torch.clamp(x[:, 6:] - (lo + cfg.limit_band), max=0)
         ne.add_diag(slice(6, n), cfg.w_limit * over, cfg.w_limit * (over != 0).to(DT))
+        if prob.pin_w is not None:  # refinement: border frames held at their previous solution
+            pw = prob.pin_w[:, None].expand(T, n)
+            ne.add_diag(slice(0, n), pw * (x - prob.x0), pw)
         # priors: dofs towards zero, root rotation correction towards the source pelvis
         ne.add_diag(slice(6, n), cfg.w_dof_prior * x[:, 6:], torch.full_like(x[:, 6:], cfg.w_dof_prior))
         ne.add_diag(slice(3, 6), cfg.w_rot_prior * x[:, 3:6], torch.full_like(x[:, 3:6], cfg.w_rot_prior))
@@ -383,11 +409,15 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         d = d * torch.clamp(cfg.max_step / norm.clamp(min=1e-12), max=1.0)
         x = x + d
         x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
-    lift = torch.zeros(T, dtype=DT)
-    if cfg.floor_projection:
-        x, lift = _lift_above_floor(tree, x, prob)
-    return x, {"cost": log, "cg_iterations": cg, "floor_lift_max_m": float(lift.max()) if T else 0.0,
-               "floor_lift_frames": int((lift > 0).sum())}
+    anchor = torch.stack(anchors, 1) if anchors is not None else None
+    return x, {"cost": log, "cg_iterations": cg, "object_rows_min_clearance": obj_log, "stance_anchor": anchor}
+
+
+def _radius(prob: Problem) -> torch.Tensor:
+    """``(P,)`` m swept-sphere radii of the collision samples (zeros when the problem carries none)."""
+    if prob.col_radius is None:
+        return torch.zeros(len(prob.col_body), dtype=prob.col_local.dtype)
+    return prob.col_radius.to(prob.col_local.dtype)
 
 
 def _lift_above_floor(tree: K.KinematicTree, x: torch.Tensor, prob: Problem, radius: int = 4) -> tuple:
@@ -396,7 +426,7 @@ def _lift_above_floor(tree: K.KinematicTree, x: torch.Tensor, prob: Problem, rad
     still at least the depth on every frame.  Never crosses a sequence start.  Returns (x, lift (T,) m)."""
     T = x.shape[0]
     fk = K.forward(tree, x, prob.root_ref)
-    low = (fk.pos[:, prob.col_body, 2] + (fk.rot[:, prob.col_body, 2, :] * prob.col_local).sum(-1)).min(1).values
+    low = (fk.pos[:, prob.col_body, 2] + (fk.rot[:, prob.col_body, 2, :] * prob.col_local).sum(-1) - _radius(prob)).min(1).values
     need = torch.clamp(-low, min=0)
     if not bool((need > 0).any()):
         return x, need

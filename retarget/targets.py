@@ -140,7 +140,7 @@ def build_problem(
         kp_body=robot.kp_body, kp_local=robot.kp_local, targets=t(targets), kp_w=t(w),
         root_ref=t(R.quat_to_matrix(rq)), stance=t(stance), stance_drift=t(drift), sole_body=robot.sole_body, sole_local=robot.sole_local,
         hand_kp=t(hand_kp), hand_contact=t(contact), hand_target=t(hand_target),
-        col_body=robot.col_body, col_local=robot.col_local,
+        col_body=robot.col_body, col_local=robot.col_local, col_radius=robot.col_radius,
         obj_pos=t(obj_pos) if sdf is not None else None, obj_rot=t(obj_rot) if sdf is not None else None,
         sdf=sdf, self_pairs=robot.self_pairs, obj_radius=_grid_radius(grid),
         info={"scale": sinfo, "center_xy": center.tolist(), "stance_frames": stance.sum(0).tolist(),

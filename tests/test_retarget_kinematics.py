@@ -78,6 +78,10 @@ def test_point_jacobians_match_finite_differences(g1):
     k = torch.tensor([4, 1, 3])
     Jr = K.point_jacobian_rows(tree, K.take_frames(fk, t), body[k], pw[t, k])
     assert torch.allclose(Jr, J[t, k], atol=1e-12)
+    # directional rows: n . dp/dx, checked against finite differences of n . p
+    nrm = torch.nn.functional.normalize(torch.tensor(np.random.default_rng(5).normal(size=(3, 3))), dim=-1)
+    Jd = K.normal_jacobian_rows(tree, fk, t, body[k], pw[t, k], nrm)
+    assert torch.allclose(Jd, (Jn[t, k] * nrm[:, :, None]).sum(1), atol=1e-5)
 
 
 def test_right_jacobian_first_order():

@@ -31,14 +31,15 @@ def _robot_seq(robot, root_xy, root_z, dof=None, fps=30.0):
 
 
 def _lowest_sole_z(robot):
-    """Root height offset that puts the lowest collision-surface sample exactly on z = 0 at the zero pose."""
+    """Root height offset that puts the lowest collision-surface sample exactly on z = 0 at the zero pose (a
+    sample is a swept sphere: its lowest point is the centre minus its radius)."""
     import torch
     from interprior.retarget import kinematics as K
 
     x = torch.zeros(1, robot.tree.num_vars, dtype=torch.float64)
     x[0, 2] = 0.793
     fk = K.forward(robot.tree, x, torch.eye(3, dtype=torch.float64)[None])
-    return -float(K.points_world(fk, robot.col_body, robot.col_local)[..., 2].min())
+    return -float((K.points_world(fk, robot.col_body, robot.col_local)[..., 2] - robot.col_radius).min())
 
 
 def test_floor_penetration_limits_and_jerk(robot):
@@ -57,6 +58,21 @@ def test_floor_penetration_limits_and_jerk(robot):
     # a single 0.5 rad step: third differences 0.5, 1.0, 0.5 (+ the return) -> mean |d3| known exactly
     d3 = np.abs(np.diff(dof, 3, axis=0)).mean()
     assert m["jerk_rad_s3"] == pytest.approx(d3 * 30**3)
+
+
+def test_floor_penetration_counts_the_foot_sphere_radius(robot):
+    """The G1 sole spheres have r = 5 mm (docs/embodiments.md §1.2): with their centres exactly on z = 0 the
+    robot is 5 mm into the floor (a centre-only check would report 0)."""
+    import torch
+    from interprior.retarget import kinematics as K
+
+    foot = torch.isin(robot.col_body, robot.sole_body)
+    assert torch.allclose(robot.col_radius[foot], torch.tensor(0.005, dtype=torch.float64), atol=1e-6)
+    x = torch.zeros(1, robot.tree.num_vars, dtype=torch.float64)
+    fk = K.forward(robot.tree, x, torch.eye(3, dtype=torch.float64)[None])
+    centre_z = float(K.points_world(fk, robot.col_body[foot], robot.col_local[foot])[..., 2].min())
+    m = M.robot_metrics(_robot_seq(robot, np.zeros((3, 2)), np.full(3, -centre_z)), robot)
+    assert m["pen_floor_max_m"] == pytest.approx(0.005, abs=1e-6) and m["pen_floor_frac"] == 0.0
 
 
 def _source(T, toe_xy_step, fps=30.0):

@@ -66,6 +66,7 @@ def _problem(robot, x_true, stance=None):
         stance_drift=torch.zeros(T, nf, 2, dtype=torch.float64), sole_body=robot.sole_body,
         sole_local=robot.sole_local, hand_kp=torch.tensor([0]), hand_contact=torch.zeros(T, 1, dtype=torch.bool),
         hand_target=torch.zeros(T, 1, 3, dtype=torch.float64), col_body=robot.col_body, col_local=robot.col_local,
+        col_radius=robot.col_radius,
     )  # fmt: skip
 
 
@@ -139,7 +140,7 @@ def test_floor_projection_is_hard_and_smooth(robot):
     prob.starts = np.array([0, 15])
     out, lift = SV._lift_above_floor(robot.tree, x, prob)
     fk = K.forward(robot.tree, out, prob.root_ref)
-    low = K.points_world(fk, robot.col_body, robot.col_local)[..., 2].min(1).values
+    low = (K.points_world(fk, robot.col_body, robot.col_local)[..., 2] - robot.col_radius).min(1).values
     assert low.min() > -1e-9  # nothing below the floor afterwards
     assert torch.all(lift >= 0) and torch.allclose(out[:, 6:], x[:, 6:])  # only the root height moves
     step = (lift[1:] - lift[:-1]).abs()

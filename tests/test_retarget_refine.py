@@ -1,0 +1,124 @@
+"""Object non-penetration of the retargeter: swept-sphere clearance, the sparse refinement and its helpers, on
+synthetic problems whose answers are known by construction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from interprior.retarget import kinematics as K
+from interprior.retarget import refine as RF
+from interprior.retarget import solver as SV
+
+
+@pytest.fixture(scope="module")
+def robot():
+    from interprior.retarget.robot import load_robot
+
+    return load_robot("g1")
+
+
+def _box_sdf(half: np.ndarray):
+    """Exact signed distance (m, negative inside) and unit outward gradient of an axis-aligned box of half extents
+    ``half`` (3,) m centred on the object origin: the solver's SDF callable signature."""
+    h = torch.as_tensor(half)
+
+    def fn(points: torch.Tensor, frames: torch.Tensor | None = None):
+        q = points.abs() - h.to(points.dtype)
+        out = q.clamp(min=0)
+        outside = (out * out).sum(-1).sqrt()
+        inside = q.max(-1).values.clamp(max=0)
+        sd = outside + inside
+        g_out = out / outside.clamp(min=1e-12)[:, None]
+        g_in = torch.nn.functional.one_hot(q.argmax(-1), 3).to(points.dtype)
+        g = torch.where((outside > 0)[:, None], g_out, g_in) * torch.sign(points)
+        return sd, g
+
+    return fn
+
+
+def _hand_in_box_problem(robot, T=20):
+    """Standing robot (zero pose) and a 30 x 30 x 30 cm box 3 cm in front of the right wrist keypoint; the right
+    hand's contact target lies 8 cm INSIDE the box on every frame."""
+    x = torch.zeros(T, robot.tree.num_vars, dtype=torch.float64)
+    x[:, 2] = 0.793
+    ref = torch.eye(3, dtype=torch.float64).expand(T, 3, 3).clone()
+    fk = K.forward(robot.tree, x, ref)
+    targets = K.points_world(fk, robot.kp_body, robot.kp_local)
+    hand = robot.kmap.index("right_wrist")
+    wrist = targets[0, hand]
+    half = np.array([0.15, 0.15, 0.15])
+    centre = wrist + torch.tensor([0.03 + 0.15, 0.0, 0.0], dtype=torch.float64)  # front face 3 cm ahead
+    hand_target = (centre - torch.tensor([0.15 - 0.08, 0.0, 0.0], dtype=torch.float64)).expand(T, 1, 3).clone()
+    nf = robot.sole_local.shape[0]
+    prob = SV.Problem(
+        kp_body=robot.kp_body, kp_local=robot.kp_local, targets=targets,
+        kp_w=torch.ones(len(robot.kp_body), 3, dtype=torch.float64), root_ref=ref,
+        stance=torch.ones(T, nf, dtype=torch.bool), stance_drift=torch.zeros(T, nf, 2, dtype=torch.float64),
+        sole_body=robot.sole_body, sole_local=robot.sole_local, hand_kp=torch.tensor([hand]),
+        hand_contact=torch.ones(T, 1, dtype=torch.bool), hand_target=hand_target,
+        col_body=robot.col_body, col_local=robot.col_local, col_radius=robot.col_radius,
+        obj_pos=centre.expand(T, 3).clone(), obj_rot=torch.eye(3, dtype=torch.float64).expand(T, 3, 3).clone(),
+        sdf=_box_sdf(half), obj_radius=float(np.linalg.norm(half)) + 0.05, self_pairs=robot.self_pairs,
+    )  # fmt: skip
+    prob.targets[:, hand] = hand_target[:, 0]  # the wrist keypoint is pulled inside too
+    return prob
+
+
+def _clearance(robot, prob, x):
+    """(T,) least swept-sphere clearance (m) of the robot collision samples against the box, computed here."""
+    fk = K.forward(robot.tree, x, prob.root_ref)
+    pc = K.points_world(fk, robot.col_body, robot.col_local)
+    local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot
+    sd, _ = prob.sdf(local.reshape(-1, 3))
+    return (sd.reshape(pc.shape[:2]) - robot.col_radius).min(1).values
+
+
+def test_hand_target_inside_a_box_keeps_the_robot_outside(robot):
+    prob = _hand_in_box_problem(robot)
+    x, log = SV.solve(robot.tree, prob, SV.SolverConfig())
+    clear = _clearance(robot, prob, x)
+    assert clear.min() > -0.01, clear.min()  # no penetration beyond 1 cm on any frame
+    # ... while the hand still presses on the face it is pulled through (contact kept, not a retreat)
+    assert clear.max() < 0.02, clear.max()
+    # the same problem without the object terms does put the hand inside: the test can fail
+    free = SV.Problem(**{**prob.__dict__, "sdf": None, "obj_pos": None, "obj_rot": None})
+    xf, _ = SV.solve(robot.tree, free, SV.SolverConfig())
+    assert _clearance(robot, prob, xf).min() < -0.03
+
+
+def test_swept_sphere_radius_counts_in_the_clearance(robot):
+    """A capsule sample's clearance is its axis distance minus its radius: with the box face through the sample's
+    centre it penetrates by exactly the capsule radius (the G1 elbow capsule: r = 3 cm)."""
+    i = int(torch.nonzero((robot.col_radius - 0.03).abs() < 1e-6)[0, 0])
+    x = torch.zeros(1, robot.tree.num_vars, dtype=torch.float64)
+    ref = torch.eye(3, dtype=torch.float64)[None]
+    p = K.points_world(K.forward(robot.tree, x, ref), robot.col_body[i:i + 1], robot.col_local[i:i + 1])[0, 0]
+    prob = _hand_in_box_problem(robot, 1)
+    prob.root_ref, prob.sdf, prob.obj_radius = ref, _box_sdf(np.array([0.5, 0.5, 0.5])), 1.0
+    prob.obj_pos = (p + torch.tensor([0.5, 0.0, 0.0], dtype=torch.float64))[None]  # face x = p.x
+    prob.col_body, prob.col_local, prob.col_radius = robot.col_body[i:i + 1], robot.col_local[i:i + 1], robot.col_radius[i:i + 1]
+    assert float(RF.frame_clearance(robot.tree, prob, x)[0]) == pytest.approx(-0.03, abs=1e-6)
+    prob.col_radius = None  # a bare point sits on the face
+    assert float(RF.frame_clearance(robot.tree, prob, x)[0]) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_dilate_and_window_starts():
+    m = torch.tensor([0, 0, 0, 1, 0, 0, 0, 0, 0, 1], dtype=torch.bool)
+    assert RF._dilate(m, 2).int().tolist() == [0, 1, 1, 1, 1, 1, 0, 1, 1, 1]
+    sel = torch.tensor([1, 1, 0, 1, 1, 1, 1], dtype=torch.bool)
+    assert RF._window_starts(sel, np.array([0, 5])).tolist() == [0, 2, 4]  # gap at 2, sequence start at frame 5
+
+
+def test_reseed_interpolates_between_clean_neighbours_within_a_sequence():
+    x = torch.arange(10, dtype=torch.float64)[:, None].repeat(1, 2) * 10.0
+    x[3:6] = -99.0  # stuck frames
+    x[8:10] = -99.0  # stuck at the end of the first sequence (frames 0..9), frame 10 starts the next
+    x = torch.cat([x, torch.full((3, 2), 500.0)])
+    bad = torch.zeros(13, dtype=torch.bool)
+    bad[3:6] = True
+    bad[8:10] = True
+    out = RF.reseed(x, bad, np.array([0, 10]))
+    assert out[3:6, 0].tolist() == pytest.approx([20 + 40 * 1 / 4, 20 + 40 * 2 / 4, 20 + 40 * 3 / 4])  # 2 -> 6
+    assert out[8:10, 0].tolist() == [70.0, 70.0]  # only the earlier side belongs to this sequence
+    assert torch.equal(out[~bad], x[~bad])
