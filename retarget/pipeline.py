@@ -103,6 +103,9 @@ def concat_problems(probs: list[SV.Problem]) -> SV.Problem:
 
         kw["sdf"] = sdf
         kw["obj_radius"] = max(p.obj_radius for p in with_obj)
+        if all(p.obj_box is not None for p in with_obj):
+            kw["obj_box"] = torch.cat([p.obj_box if p.sdf is not None else torch.zeros(n, 2, 3, dtype=torch.float64)
+                                       for p, n in zip(probs, lens, strict=True)])  # fmt: skip
     return SV.Problem(**kw, starts=starts, info={"parts": [p.info for p in probs], "lengths": lens})
 
 

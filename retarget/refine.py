@@ -1,4 +1,4 @@
-"""Sparse object refinement: extra Gauss-Newton iterations on only the frames still inside the object.
+"""After the batched solve: sparse object refinement of the frames still inside the object, and the hard floor.
 
 After the whole-batch solve, a few per cent of the frames can keep a collision sample deeper than the tolerance
 inside the object (measured on the benchmark clips: the one-sided SDF penalty converges slowly where a rigid body
@@ -33,14 +33,15 @@ def frame_clearance(tree: K.KinematicTree, prob, x: torch.Tensor, frames: torch.
     """``(M,)`` m: least clearance ``sdf(centre) - radius`` over the collision samples of each frame of ``x``
     (``frames (M,)`` sorted frame indices, default all) against the problem's object (+inf where no sample is
     within the object's bounding sphere)."""
-    from interprior.retarget.solver import _radius
+    from interprior.retarget.solver import _radius, near_object
 
     f = torch.arange(len(x)) if frames is None else frames
     rad = _radius(prob)
     fk = K.forward(tree, x[f], prob.root_ref[f])
     pc = K.points_world(fk, prob.col_body, prob.col_local)
     local = (pc - prob.obj_pos[f, None]) @ prob.obj_rot[f]
-    near = torch.nonzero((local * local).sum(-1) < (prob.obj_radius + float(rad.max())) ** 2, as_tuple=True)
+    near = near_object(dataclasses.replace(prob, obj_box=None if prob.obj_box is None else prob.obj_box[f]), local,
+                       float(rad.max()))
     out = torch.full((len(f),), float("inf"), dtype=x.dtype)
     if len(near[0]):
         sd, _ = prob.sdf(local[near], f[near[0]])
@@ -71,8 +72,8 @@ def _slice(prob, idx: torch.Tensor, x: torch.Tensor, anchors: torch.Tensor | Non
            starts: np.ndarray):
     """The sub-problem of frames ``idx`` (M,) warm-started (and pinned) at ``x[idx]``."""
     per_frame = ("targets", "root_ref", "stance", "stance_drift", "hand_contact", "hand_target", "obj_pos",
-                 "obj_rot")  # fmt: skip
-    kw = {k: getattr(prob, k)[idx] for k in per_frame}
+                 "obj_rot", "obj_box")  # fmt: skip
+    kw = {k: getattr(prob, k)[idx] for k in per_frame if getattr(prob, k) is not None}
     fn = prob.sdf
 
     def sdf(points: torch.Tensor, frames: torch.Tensor):
@@ -115,11 +116,11 @@ def refine_object(tree: K.KinematicTree, prob, cfg, x: torch.Tensor, anchors: to
     from interprior.retarget.solver import _solve
 
     sub_cfg = dataclasses.replace(cfg, iterations=cfg.refine_iterations, warmup_iterations=0,
-                                  object_in_warmup=True)  # fmt: skip
+                                  object_in_warmup=True, object_step=cfg.refine_object_step)  # fmt: skip
     log = {"frames": [], "clearance_before": None, "clearance_after": None}
     clear = frame_clearance(tree, prob, x)
     log["clearance_before"] = float(clear.min())
-    for _ in range(cfg.refine_rounds):
+    for rnd in range(cfg.refine_rounds):
         bad = clear < cfg.refine_below
         if not bool(bad.any()):
             break
@@ -130,6 +131,9 @@ def refine_object(tree: K.KinematicTree, prob, cfg, x: torch.Tensor, anchors: to
         idx = torch.nonzero(sel)[:, 0]
         pin = torch.where(free[idx], 0.0, PIN_WEIGHT).to(x.dtype)
         sub = _slice(prob, idx, x, anchors, pin, _window_starts(sel, prob.starts))
+        if rnd >= cfg.refine_relax_after:  # still stuck: non-penetration wins, the hand target lets go there
+            sub.hand_contact = sub.hand_contact & ~_dilate(bad, 1)[idx, None]
+            log["relaxed"] = log.get("relaxed", 0) + int(bad.sum())
         xs, _ = _solve(tree, sub, sub_cfg)
         keep = free[idx]
         x = x.clone()
@@ -138,3 +142,44 @@ def refine_object(tree: K.KinematicTree, prob, cfg, x: torch.Tensor, anchors: to
         clear[idx[keep]] = frame_clearance(tree, prob, x, idx[keep])  # only the refined frames changed
     log["clearance_after"] = float(clear.min())
     return x, log
+
+
+# ------------------------------------------------------------------------------------------ hard floor
+def lift_above_floor(tree: K.KinematicTree, x: torch.Tensor, prob, radius: int = 4) -> tuple:
+    """Hard floor: raise the root of every frame whose lowest collision sample is below z = 0 by that depth,
+    through a running max (+-``radius`` frames) and a centred mean (+-radius/2) so the correction is smooth and
+    still at least the depth on every frame.  Never crosses a sequence start.  Returns (x, lift (T,) m)."""
+    from interprior.retarget.solver import _radius
+
+    T = x.shape[0]
+    fk = K.forward(tree, x, prob.root_ref)
+    low = (fk.pos[:, prob.col_body, 2] + (fk.rot[:, prob.col_body, 2, :] * prob.col_local).sum(-1) - _radius(prob)).min(1).values  # swept-sphere clearance
+    need = torch.clamp(-low, min=0)
+    if not bool((need > 0).any()):
+        return x, need
+    seq = torch.zeros(T, dtype=torch.int64)
+    if prob.starts is not None and len(prob.starts):
+        st = torch.as_tensor(np.asarray(prob.starts, np.int64))
+        seq[st[(st > 0) & (st < T)]] = 1
+        seq = torch.cumsum(seq, 0)
+    t = torch.arange(T)
+
+    def shifted(v: torch.Tensor, sh: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """``v[t + sh]`` and whether that frame exists in the same sequence."""
+        j = t + sh
+        jc = j.clamp(0, T - 1)
+        return v[jc], (j >= 0) & (j < T) & (seq[jc] == seq)
+
+    rm = need.clone()  # running max over +-radius frames (loop over offsets, vectorised over frames)
+    for k in [o for r in range(1, radius + 1) for o in (r, -r)]:
+        v, ok = shifted(need, k)
+        rm = torch.maximum(rm, torch.where(ok, v, torch.zeros_like(v)))
+    acc, cnt = rm.clone(), torch.ones(T, dtype=x.dtype)
+    for k in [o for r in range(1, max(radius // 2, 1) + 1) for o in (r, -r)]:
+        v, ok = shifted(rm, k)
+        acc = acc + torch.where(ok, v, torch.zeros_like(v))
+        cnt = cnt + ok.to(x.dtype)
+    lift = torch.maximum(acc / cnt, need)
+    x = x.clone()
+    x[:, 2] += lift
+    return x, lift

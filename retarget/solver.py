@@ -7,10 +7,11 @@ small, regularised correction).  The cost, summed over frames t:
 * keypoints: ``w_k (p_k(x_t) - target_k,t)`` per world axis group (targets = scaled human keypoints);
 * stance (source foot planted): every sole point's xy equals its mean over the stance run plus the source toe's
   own (scaled) creep within the run -- no sliding beyond the source's -- and its z equals 0 (flat on the floor);
-* floor: one-sided ``z < 0`` on every robot collision point in every frame (no penetration);
+* floor: one-sided ``z - r < 0`` on every robot collision sample (swept sphere of radius r) in every frame;
 * hand contact: on source contact frames the robot hand point goes to the source hand position expressed in the
   object frame (unscaled) and mapped back through the (scaled-trajectory) object pose;
-* object: one-sided ``sd(p) < margin`` on robot collision points, through the object's SDF;
+* object: one-sided ``sd(p) - r < margin`` on robot collision samples, through the object's SDF, from the first
+  iteration (a warm-up without it left bodies 17 cm deep in the objects, which the penalty then undid slowly);
 * self-collision: one-sided sphere-sphere clearance on limb/torso proxy pairs;
 * priors: small pull of dofs to zero and of the root rotation vector to zero;
 * smoothness: squared first and second differences of x over time (couples frames).
@@ -20,6 +21,9 @@ block-banded normal equations (blocks of size n = 6 + D, bandwidth 2n from the s
 them with conjugate gradients preconditioned by the per-frame blocks (batched Cholesky); cost is linear in T
 (measured: scipy's banded Cholesky took 0.65 s per solve at T = 153, PCG a few ms).  Joint limits are hard:
 each step is projected onto the box.  Frames never loop in Python.
+
+After the batch solve, :mod:`interprior.retarget.refine` re-solves only the frames still inside the object (the
+sparse refinement, a few per cent of the frames) and applies the hard floor projection.
 """
 
 from __future__ import annotations
@@ -42,10 +46,12 @@ class SolverConfig:
     w_keypoint: float = 1.0
     w_stance: float = 25.0
     w_floor: float = 20.0
-    w_hand: float = 4.0
+    w_hand: float = 8.0  # measured on the benchmark clips: 4 -> 8 halves the contact error, penetration unchanged
     w_object: float = 20.0
     object_margin: float = 0.003  # m, clearance kept from the object surface
     object_in_warmup: bool = True  # object term active from the first iteration (no deep embedding to undo)
+    object_step: float = 0.0  # m: most inward motion per iteration of a watched sample beyond the margin (0 = off)
+    object_zone: float = 0.1  # m: samples within this clearance of the margin are watched by the step guard
     w_self: float = 10.0
     self_margin: float = 0.01  # m
     w_dof_prior: float = 0.03
@@ -59,11 +65,13 @@ class SolverConfig:
     limit_band: float = 0.02  # rad
     floor_projection: bool = True  # final hard floor: lift frames whose lowest collision sample is below z = 0
     cg_iterations: int = 15  # PCG iterations per Gauss-Newton step (8 during the warm-up)
-    refine_rounds: int = 3  # sparse object refinement rounds (interprior.retarget.refine), 0 = off
+    refine_rounds: int = 4  # sparse object refinement rounds (interprior.retarget.refine), 0 = off
     refine_iterations: int = 6  # Gauss-Newton iterations per round, only on frames still inside the object
-    refine_below: float = -0.007  # m: frames whose least clearance is below this are refined (metric: -0.01)
+    refine_below: float = -0.005  # m: frames whose least clearance is below this are refined (metric: -0.01)
     refine_pad: int = 2  # free frames on each side of a refined frame
     refine_reseed: bool = True  # restart refined frames from the interpolation of their clean neighbours
+    refine_object_step: float = 0.02  # m: the step guard (object_step) during the refinement only
+    refine_relax_after: int = 2  # from this round on, frames still inside drop their hand-contact target
     float32: bool = True  # kinematics and Jacobians in float32 (normal equations accumulate in float64)
 
 
@@ -99,6 +107,7 @@ class Problem:
     obj_rot: torch.Tensor | None = None
     sdf: SdfFn | None = None
     obj_radius: float = 0.0  # m, bounding radius of the object about its frame origin (+ margin)
+    obj_box: torch.Tensor | None = None  # (T,2,3) m object-frame box of the SDF grid (low, high corners)
     self_pairs: tuple[torch.Tensor, ...] | None = None
     x0: torch.Tensor | None = None
     col_radius: torch.Tensor | None = None  # (P,) m
@@ -191,8 +200,9 @@ class _Normal:
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
-    """Inner product without BLAS (``np.vdot`` measured 2.5 ms here: BLAS threads on a loaded 2-core box)."""
-    return float(np.einsum("ij,ij->", a, b))
+    """Inner product without BLAS (``np.vdot`` measured 2.5 ms here: BLAS threads on a loaded 2-core box),
+    accumulated in float64."""
+    return float(np.einsum("ij,ij->", a, b, dtype=np.float64))
 
 
 def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol: float = 1e-3,
@@ -200,9 +210,12 @@ def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol
     """Solve ``(blockdiag(H) + S) d = -g`` (S: per-variable first/second-difference smoothness, which couples
     frames t and t +- 1, 2) by conjugate gradients preconditioned with the exact per-frame blocks
     ``H_t + diag(S)_t`` (inverted once per call in float32).  Numpy: its batched small matmuls measured 5x faster than
-    torch's here.  Returns (d (T, n), iterations)."""
+    torch's here.  The iteration runs in ``H``'s dtype (float32 blocks: half the memory traffic of the mat-vecs;
+    inner products accumulate in float64).  Returns (d (T, n), iterations)."""
     T, n, _ = H.shape
-    P = torch.from_numpy((H + _smooth_diag(mv, ma, T)[:, None, None] * np.eye(n)).astype(np.float32))
+    dt = H.dtype
+    g, mv, ma = g.astype(dt), mv.astype(dt), ma.astype(dt)
+    P = torch.from_numpy((H + _smooth_diag(mv, ma, T)[:, None, None].astype(dt) * np.eye(n, dtype=dt)).astype(np.float32))
     # float32 inverse of the per-frame blocks (a preconditioner needs no more): torch's batched Cholesky and
     # inverse, then numpy's batched mat-vec (measured fastest of np.linalg.inv / cholesky_solve / bmm here)
     Pinv = torch.cholesky_inverse(torch.linalg.cholesky(P)).numpy()
@@ -211,7 +224,7 @@ def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol
         return np.matmul(H, v[..., None])[..., 0] + _smooth_grad(v, mv, ma)
 
     def precond(v: np.ndarray) -> np.ndarray:
-        return np.matmul(Pinv, v.astype(np.float32)[..., None])[..., 0].astype(np.float64)
+        return np.matmul(Pinv, v.astype(np.float32, copy=False)[..., None])[..., 0].astype(dt, copy=False)
 
     b = -g
     x = precond(b)
@@ -273,7 +286,9 @@ def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torc
             x, log["refine"] = refine_object(tree_c, prob_c, cfg, x, anchors)
         lift = torch.zeros(len(x), dtype=dt)
         if cfg.floor_projection:
-            x, lift = _lift_above_floor(tree_c, x, prob_c)
+            from interprior.retarget.refine import lift_above_floor
+
+            x, lift = lift_above_floor(tree_c, x, prob_c)
         log.update(floor_lift_max_m=float(lift.max()) if len(x) else 0.0, floor_lift_frames=int((lift > 0).sum()))
         return x.to(torch.float64), log
     finally:
@@ -361,18 +376,24 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
             ww = cfg.w_hand * prob.hand_contact.to(DT)[..., None]
             ne.add(((ph - prob.hand_target) * ww).reshape(T, -1), (Jk[:, prob.hand_kp] * ww[..., None]).reshape(T, -1, n))
         # object non-penetration through the SDF (sparse active set)
+        guard = None  # (frames, d clearance/dx, allowed inward motion (m)) of the samples near the object
         if obj_on:
             local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot  # object frame, row vectors
-            near = torch.nonzero((local * local).sum(-1) < (prob.obj_radius + float(rad.max())) ** 2, as_tuple=True)
+            near = near_object(prob, local, float(rad.max()) + cfg.object_margin)
             sd_near, grad_near = prob.sdf(local[near], near[0])
             sd_near = sd_near - rad[near[1]]  # clearance of the swept sphere
-            keep = sd_near < cfg.object_margin
-            tt, pp = near[0][keep], near[1][keep]
-            obj_log.append((len(tt), float(sd_near.min()) if len(sd_near) else 0.0))
+            # rows: samples inside the margin; with the step guard also those within object_zone of it
+            zone = sd_near < cfg.object_margin + (cfg.object_zone if cfg.object_step > 0 else 0.0)
+            tt, pp = near[0][zone], near[1][zone]
+            r = sd_near[zone] - cfg.object_margin
+            act = r < 0
+            obj_log.append((int(act.sum()), float(sd_near.min()) if len(sd_near) else 0.0))
             if len(tt):
-                nw = torch.einsum("mij,mj->mi", prob.obj_rot[tt], grad_near[keep])  # world gradient
+                nw = torch.einsum("mij,mj->mi", prob.obj_rot[tt], grad_near[zone])  # world gradient
                 Jn = K.normal_jacobian_rows(tree, fk, tt, prob.col_body[pp], pc[tt, pp], nw, ac)  # d clearance/dx
-                ne.add_rows(tt, cfg.w_object * (sd_near[keep] - cfg.object_margin), cfg.w_object * Jn)
+                ne.add_rows(tt[act], cfg.w_object * r[act], cfg.w_object * Jn[act])
+                if cfg.object_step > 0:
+                    guard = (tt, Jn, r.clamp(min=0.0) + cfg.object_step)
         # self-collision sphere pairs (sparse active set)
         if prob.self_pairs is not None and full:
             sb, sl, sr, ia, ib = prob.self_pairs
@@ -401,16 +422,41 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         xd = x.to(torch.float64)
         sg = _smooth_grad(xd, mv_t, ma_t)
         log.append(ne.cost + float((xd * sg).sum()))
-        H = ne.H.to(torch.float64) + cfg.damping * torch.eye(n, dtype=torch.float64)
-        d, cg_it = _solve_pcg(H.numpy(), (ne.g.to(torch.float64) + sg).numpy(), mv, ma, max_iter=cfg.cg_iterations if full else 8)
+        H = ne.H
+        H.diagonal(dim1=1, dim2=2).add_(cfg.damping)
+        d, cg_it = _solve_pcg(H.numpy(), (ne.g.to(torch.float64) + sg).numpy(), mv, ma,
+                              max_iter=cfg.cg_iterations if full else 8)
         d = torch.from_numpy(d).to(DT)
         cg.append(cg_it)
         norm = (d * d).sum(-1, keepdim=True).sqrt()
         d = d * torch.clamp(cfg.max_step / norm.clamp(min=1e-12), max=1.0)
+        if guard is not None:
+            d = d * _object_step_scale(d, *guard)[:, None]
         x = x + d
         x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
     anchor = torch.stack(anchors, 1) if anchors is not None else None
     return x, {"cost": log, "cg_iterations": cg, "object_rows_min_clearance": obj_log, "stance_anchor": anchor}
+
+
+def _object_step_scale(d: torch.Tensor, frames: torch.Tensor, jn: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:
+    """``(T,)`` factors <= 1 on the step ``d (T, n)`` so that no watched sample moves inward (predicted clearance
+    change ``jn (M, n) . d[frames]``) by more than ``allowed (M,)`` m in one iteration.  A sample that would jump
+    deep into a thin part (a table top entered through its edge) lands where the SDF gradient points to the far
+    faces and gets stuck between them; stopped at the surface, its gradient still points back out."""
+    inward = -(jn * d[frames]).sum(-1)
+    ratio = torch.where(inward > allowed, allowed / inward.clamp(min=1e-12), torch.ones_like(inward))
+    return torch.ones(len(d), dtype=d.dtype).scatter_reduce_(0, frames, ratio, reduce="amin")
+
+
+def near_object(prob: Problem, local: torch.Tensor, reach: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(frame, sample)`` indices of the object-frame samples ``local (T,P,3)`` m that can be within ``reach`` m
+    of the object: inside its SDF grid box grown by ``reach`` (outside, the lookup is at least the padding plus
+    the distance to the box), else inside its bounding sphere (``obj_radius + reach``).  The box is several
+    times smaller than the sphere for flat or long objects, so fewer samples go to the SDF lookup."""
+    if prob.obj_box is not None:
+        lo, hi = prob.obj_box[:, None, 0] - reach, prob.obj_box[:, None, 1] + reach
+        return torch.nonzero(((local > lo) & (local < hi)).all(-1), as_tuple=True)
+    return torch.nonzero((local * local).sum(-1) < (prob.obj_radius + reach) ** 2, as_tuple=True)
 
 
 def _radius(prob: Problem) -> torch.Tensor:
@@ -418,41 +464,3 @@ def _radius(prob: Problem) -> torch.Tensor:
     if prob.col_radius is None:
         return torch.zeros(len(prob.col_body), dtype=prob.col_local.dtype)
     return prob.col_radius.to(prob.col_local.dtype)
-
-
-def _lift_above_floor(tree: K.KinematicTree, x: torch.Tensor, prob: Problem, radius: int = 4) -> tuple:
-    """Hard floor: raise the root of every frame whose lowest collision sample is below z = 0 by that depth,
-    through a running max (+-``radius`` frames) and a centred mean (+-radius/2) so the correction is smooth and
-    still at least the depth on every frame.  Never crosses a sequence start.  Returns (x, lift (T,) m)."""
-    T = x.shape[0]
-    fk = K.forward(tree, x, prob.root_ref)
-    low = (fk.pos[:, prob.col_body, 2] + (fk.rot[:, prob.col_body, 2, :] * prob.col_local).sum(-1) - _radius(prob)).min(1).values
-    need = torch.clamp(-low, min=0)
-    if not bool((need > 0).any()):
-        return x, need
-    seq = torch.zeros(T, dtype=torch.int64)
-    if prob.starts is not None and len(prob.starts):
-        st = torch.as_tensor(np.asarray(prob.starts, np.int64))
-        seq[st[(st > 0) & (st < T)]] = 1
-        seq = torch.cumsum(seq, 0)
-    t = torch.arange(T)
-
-    def shifted(v: torch.Tensor, sh: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """``v[t + sh]`` and whether that frame exists in the same sequence."""
-        j = t + sh
-        jc = j.clamp(0, T - 1)
-        return v[jc], (j >= 0) & (j < T) & (seq[jc] == seq)
-
-    rm = need.clone()  # running max over +-radius frames (loop over offsets, vectorised over frames)
-    for k in [o for r in range(1, radius + 1) for o in (r, -r)]:
-        v, ok = shifted(need, k)
-        rm = torch.maximum(rm, torch.where(ok, v, torch.zeros_like(v)))
-    acc, cnt = rm.clone(), torch.ones(T, dtype=x.dtype)
-    for k in [o for r in range(1, max(radius // 2, 1) + 1) for o in (r, -r)]:
-        v, ok = shifted(rm, k)
-        acc = acc + torch.where(ok, v, torch.zeros_like(v))
-        cnt = cnt + ok.to(x.dtype)
-    lift = torch.maximum(acc / cnt, need)
-    x = x.clone()
-    x[:, 2] += lift
-    return x, lift

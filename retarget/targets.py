@@ -101,6 +101,15 @@ def _grid_radius(grid) -> float:
     return float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
 
 
+def _grid_box(grid, T: int) -> np.ndarray | None:
+    """``(T, 2, 3)`` m: the SdfGrid's object-frame box (low, high corners) repeated per frame; None without one."""
+    if grid is None:
+        return None
+    lo = np.asarray(grid.origin, np.float64)
+    hi = lo + (np.asarray(grid.dims, np.float64) - 1) * np.asarray(grid.spacing, np.float64)
+    return np.broadcast_to(np.stack([lo, hi]), (T, 2, 3))
+
+
 def build_problem(
     seq: Sequence,
     body_names: list[str],
@@ -143,6 +152,7 @@ def build_problem(
         col_body=robot.col_body, col_local=robot.col_local, col_radius=robot.col_radius,
         obj_pos=t(obj_pos) if sdf is not None else None, obj_rot=t(obj_rot) if sdf is not None else None,
         sdf=sdf, self_pairs=robot.self_pairs, obj_radius=_grid_radius(grid),
+        obj_box=t(_grid_box(grid, seq.num_frames)) if sdf is not None else None,
         info={"scale": sinfo, "center_xy": center.tolist(), "stance_frames": stance.sum(0).tolist(),
               "hand_contact_frames": contact.sum(0).tolist(), "object_pos": obj_pos, "object_local_hand": local,
               "source_keypoints": kp, "scaled_keypoints": uniform},

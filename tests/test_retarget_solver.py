@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from interprior.retarget import kinematics as K
+from interprior.retarget import refine as RF
 from interprior.retarget import solver as SV
 
 
@@ -138,7 +139,7 @@ def test_floor_projection_is_hard_and_smooth(robot):
     x[10:20, 2] = 0.6
     prob = _problem(robot, x)
     prob.starts = np.array([0, 15])
-    out, lift = SV._lift_above_floor(robot.tree, x, prob)
+    out, lift = RF.lift_above_floor(robot.tree, x, prob)
     fk = K.forward(robot.tree, out, prob.root_ref)
     low = (K.points_world(fk, robot.col_body, robot.col_local)[..., 2] - robot.col_radius).min(1).values
     assert low.min() > -1e-9  # nothing below the floor afterwards
