@@ -90,7 +90,9 @@ def bench_joints(frames: int, repeats: int, seq_len: int = 10_000) -> list[dict]
 def bench_vertices(bm: BodyModel, frames: int, repeats: int, device: str) -> list[dict]:
     """Vertex LBS rows: both pose-corrective precisions (``corrective_precision`` "fp32" exact, "bf16" fast), full
     pose and OMOMO-style body-only pose, and correctives off. bf16 rows also record their max vertex deviation
-    from the fp32 path on the same poses (m)."""
+    from the fp32 path on the same poses (m). Every call returns a fresh (frames, V, 3) array (250 MB for 2,000
+    frames) whose first-touch page faults the OS charges to the call (17-200 µs per frame here, depending on
+    whether huge pages need compaction); the "reused out=" row writes into one preallocated array instead."""
     rng = np.random.default_rng(1)
     pose = rng.normal(0, 0.4, (frames, bm.num_joints, 3))
     trans = rng.normal(size=(frames, 3))
@@ -99,19 +101,23 @@ def bench_vertices(bm: BodyModel, frames: int, repeats: int, device: str) -> lis
     body_only[:, 22:] = 0.0  # OMOMO-style: hands, jaw and eyes at zero
     rows = []
     exact = {}
-    for label, p, corr, prec in (("full pose, correctives on, fp32", pose, True, "fp32"),
-                                 ("full pose, correctives on, bf16", pose, True, "bf16"),
-                                 ("body-only pose (hands/face 0), correctives on, fp32", body_only, True, "fp32"),
-                                 ("body-only pose (hands/face 0), correctives on, bf16", body_only, True, "bf16"),
-                                 ("full pose, correctives off", pose, False, "fp32")):
-        def run(p=p, c=corr, prec=prec):
-            return bm.vertices(p, trans, betas, pose_correctives=c, device=device, corrective_precision=prec)
+    buf = np.empty((frames, bm.arrays.v_template.shape[0], 3), np.float32)
+    for label, p, corr, prec, reuse in (
+            ("full pose, correctives on, fp32", pose, True, "fp32", False),
+            ("full pose, correctives on, bf16", pose, True, "bf16", False),
+            ("full pose, correctives on, bf16, reused out=", pose, True, "bf16", True),
+            ("body-only pose (hands/face 0), correctives on, fp32", body_only, True, "fp32", False),
+            ("body-only pose (hands/face 0), correctives on, bf16", body_only, True, "bf16", False),
+            ("full pose, correctives off", pose, False, "fp32", False)):
+        def run(p=p, c=corr, prec=prec, reuse=reuse):
+            return bm.vertices(p, trans, betas, pose_correctives=c, device=device, corrective_precision=prec,
+                               out=buf if reuse else None)
 
         dt, cpu = _best(run, repeats)
         row = {"name": f"vertices {bm.model_type} V={bm.arrays.v_template.shape[0]}, {label}, {device}",
                "frames": frames, "seconds": dt, "frames_per_s": frames / dt, "cpu_seconds": cpu,
                "frames_per_cpu_s": frames / cpu, "target": 5e3, "corrective_precision": prec if corr else None}
-        if corr and device == "cpu":
+        if corr and device == "cpu" and not reuse:
             v = run()[0]
             if prec == "fp32":
                 exact[id(p)] = v

@@ -121,17 +121,18 @@ def test_precision_names():
 def test_block_layout_round_trip():
     """The block-planar column permutation and its inverse (V not a multiple of the block size)."""
     rng = np.random.default_rng(7)
-    V, J = 37, 5
+    V, J = 2 * lbs.BLOCK + 5, 5  # the last of the 3 blocks is padded
     w = rng.uniform(size=(V, J)) * (rng.uniform(size=(V, J)) < 0.4)
     w[:, 0] += 1e-3
     w /= w.sum(1, keepdims=True)
     cache = lbs.SkinningCache(np.zeros((9, 3 * V)), w)
     x = rng.normal(size=(2, 3 * V))
     p = cache.planar(x)
-    assert p.shape == (2, 3 * lbs.BLOCK * 3)
+    assert cache.n_blocks == 3 and p.shape == (2, 3 * 3 * lbs.BLOCK)
     np.testing.assert_array_equal(p[:, cache.planar_pos], x)
-    # block 1, y coordinate of its 3rd vertex (vertex 16 + 2 = 18)
-    assert p[0, 3 * lbs.BLOCK + lbs.BLOCK + 2] == x[0, 3 * 18 + 1]
+    # block 1 = [x of its BLOCK vertices, y ..., z ...]: the y of its 3rd vertex is vertex BLOCK + 2's y
+    assert p[0, 3 * lbs.BLOCK + lbs.BLOCK + 2] == x[0, 3 * (lbs.BLOCK + 2) + 1]
+    assert np.all(p[:, 2 * 3 * lbs.BLOCK + 5:2 * 3 * lbs.BLOCK + lbs.BLOCK] == 0)  # padding of block 2 (x)
     # per-block joint lists: exactly the joints with a non-zero weight in the block, weights in vertex order
     for b in range(cache.n_blocks):
         js = cache.block_joints[cache.block_ptr[b]:cache.block_ptr[b + 1]]
@@ -140,3 +141,15 @@ def test_block_layout_round_trip():
         for q, j in enumerate(js):
             wq = cache.block_weights[(cache.block_ptr[b] + q) * lbs.BLOCK:][:rows.shape[0]]
             np.testing.assert_allclose(wq, rows[:, j], rtol=1e-7)
+
+
+def test_out_buffer_is_filled_and_validated(model):
+    rng = np.random.default_rng(8)
+    pose = rng.normal(0, 0.3, (5, 55, 3))
+    ref, _ = model.vertices(pose, corrective_precision="fp32")
+    buf = np.full((5, ref.shape[1], 3), np.nan, np.float32)
+    got, _ = model.vertices(pose, corrective_precision="fp32", out=buf)
+    assert got is buf
+    np.testing.assert_array_equal(buf, ref)
+    with pytest.raises(ValueError, match="out must be"):
+        model.vertices(pose, out=np.empty((4, ref.shape[1], 3), np.float32))

@@ -196,17 +196,18 @@ class BodyModel:
         return forward_kinematics(pose, self.rest_joints(betas), self.parents, trans, dtype=dtype)
 
     def vertices(self, pose, trans=None, betas=None, *, pose_correctives: bool = True, chunk: int = 256,
-                 device: str = "cpu", backend: str = "auto",
-                 corrective_precision: str = "auto") -> tuple[np.ndarray, np.ndarray]:
+                 device: str = "cpu", backend: str = "auto", corrective_precision: str = "auto",
+                 out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Full-vertex path (LBS equal to smplx's): vertices (T, V, 3) and joints (T, J, 3), metres, float32.
 
         ``pose`` (T, J, 3) rad, ``trans`` (T, 3) m, ``betas`` (B,): as :meth:`forward`. ``pose_correctives=False``
         skips the pose blend shapes (a few mm; faster). ``backend`` "cpu" (numpy + sparse skinning), "torch"
         (dense, any ``device``) or "auto" (cpu on CPU, torch otherwise). Needs model files.
         ``corrective_precision`` (cpu backend): "fp32" exact float32 pose-corrective GEMM; "bf16" bfloat16 inputs
-        with float32 accumulation (~2x faster, error < 0.4 % of the corrective offset: <= 0.1 mm for cm-scale
-        correctives); "auto" = "bf16" on CPUs with native bfloat16 (avx512_bf16/AMX), else "fp32"
-        (see :mod:`interprior.body_models.lbs`). The torch backend is always float32.
+        with float32 accumulation (~2x faster; error ~0.4 % of the largest corrective offset: 40 µm max on the
+        synthetic SMPL-X, ~0.1 mm for 3 cm correctives); "auto" = "bf16" on CPUs with native bfloat16 (avx512_bf16/AMX), else "fp32"
+        (see :mod:`interprior.body_models.lbs`). The torch backend is always float32. ``out``: optional float32
+        (T, V, 3) C-contiguous array the vertices are written into (reuse it across calls to skip page faults).
         """
         from interprior.body_models.lbs import SkinningCache, lbs_cpu, lbs_torch
 
@@ -222,7 +223,7 @@ class BodyModel:
             self._skin = SkinningCache(a.posedirs, a.weights)
         if backend == "auto":
             backend = "cpu" if device == "cpu" else "torch"
-        kw = dict(pose_correctives=pose_correctives, chunk=chunk)
+        kw = dict(pose_correctives=pose_correctives, chunk=chunk, out=out)
         if backend == "cpu":
             return lbs_cpu(self._skin, pose, trans, v_shaped, rest, self.parents,
                            corrective_precision=corrective_precision, **kw)

@@ -69,16 +69,15 @@ def resolve_precision(precision: str) -> str:
     return precision
 
 
-BLOCK = 16  # vertices per skinning block (SIMD width of the fused kernel; 16 and 32 measured equal, 64 slower)
-TILE_BLOCKS = 32  # blocks per corrective-GEMM tile: 512 vertices; a 256-frame bf16 tile (768 KB) stays in L2
+BLOCK = 32  # vertices per skinning block; kernel µs/frame on SMPL-X: 8: 47, 16: 37, 32: 33, 48: 34, 64: 36
 
 
 class SkinningCache:
     """Per-model constant operands: posedirs (float32, and block-planar float32/bfloat16 copies for the CPU
     kernel), CSR weights, per-block joint lists, torch copies per device.
 
-    Block-planar layout: vertices in blocks of ``BLOCK``; block ``b`` holds the x of its 16 vertices, then the y,
-    then the z (48 values; the last block zero-padded). The corrective GEMM writes its output in this layout (its
+    Block-planar layout: vertices in blocks of ``BLOCK`` (32); block ``b`` holds the x of its vertices, then the y,
+    then the z (96 values; the last block zero-padded). The corrective GEMM writes its output in this layout (its
     columns are permuted once here), so the kernel loads contiguous vectors per coordinate.
     """
 
@@ -98,7 +97,7 @@ class SkinningCache:
                                      kind="stable")[:3 * V]  # smplx column -> planar position
         self._bases: dict[str, object] = {}
         self._active: dict[str, tuple[bytes, object]] = {}
-        # per block: the union of the joints that skin its vertices, with dense (16,) weight rows (0 = unused)
+        # per block: the union of the joints that skin its vertices, with dense (BLOCK,) weight rows (0 = unused)
         Wp = np.zeros((self.n_blocks * BLOCK, self.weights.shape[1]), np.float32)
         Wp[:V] = self.weights
         Wb = Wp.reshape(self.n_blocks, BLOCK, -1)
@@ -109,14 +108,14 @@ class SkinningCache:
         self.block_weights = np.ascontiguousarray(Wb[blk, :, joint]).reshape(-1)  # (n_pairs * 16,)
 
     def planar(self, x: np.ndarray) -> np.ndarray:
-        """(..., 3V) smplx-interleaved -> (..., n_blocks·48) block-planar (zero padding)."""
+        """(..., 3V) smplx-interleaved -> (..., n_blocks·3·BLOCK) block-planar (zero padding)."""
         out = np.zeros(x.shape[:-1] + (self.planar_cols.size,), x.dtype)
         valid = self.planar_cols >= 0
         out[..., valid] = x[..., self.planar_cols[valid]]
         return out
 
     def basis(self, precision: str):
-        """The full corrective basis (P, n_blocks·48) block-planar: numpy float32 or torch bfloat16."""
+        """The full corrective basis (P, n_blocks·3·BLOCK) block-planar: numpy float32 or torch bfloat16."""
         if precision not in self._bases:
             b = self.planar(self.posedirs32)
             if precision == "bf16":
@@ -147,7 +146,7 @@ class SkinningCache:
 
 def corrective_offsets(cache: SkinningCache, feat: np.ndarray, n_joints: int, precision: str,
                        blocks: tuple[int, int] | None = None) -> np.ndarray:
-    """Pose-blend-shape offsets ``feat (n, 9·n_joints) @ posedirs`` -> (n, 48·n_blocks) block-planar, m.
+    """Pose-blend-shape offsets ``feat (n, 9·n_joints) @ posedirs`` -> (n, 3·BLOCK·n_blocks) block-planar, m.
 
     ``"fp32"``: float32. ``"bf16"``: the raw bfloat16 bits as uint16 (the skinning kernel widens them;
     :func:`bf16_to_f32` for other uses). ``feat`` is ``R_j - I`` of the non-root joints, row-major, float32.
@@ -174,32 +173,34 @@ def bf16_to_f32(bits: np.ndarray) -> np.ndarray:
 
 if numba is not None:
     @numba.njit(cache=True, fastmath=True, nogil=True)
-    def _skin_blocks(A, vsb, corr32, corr16, mode, blk0, blk1, bptr, bjoints, bw, trans, out3, nbw):  # pragma: no cover
+    def _skin_blocks(A, vsb, corr32, corr16, mode, bptr, bjoints, bw, trans, out3, nbw):  # pragma: no cover
         """Sparse LBS with the correctives added: out[t, v] = sum_k w_vk (R_k (vs_v + c_tv) + t_k) + trans[t].
 
-        Per frame and block of 16 vertices: the blended (3, 4) transform of each vertex, SIMD across the block,
+        Per frame and block of BLOCK vertices: the blended (3, 4) transform of each vertex, SIMD across the block,
         over the union of the block's joints (A entries broadcast, no gathers; ~2 joints per block on SMPL-X);
-        then the vertex transform, for blocks ``blk0`` to ``blk1`` (exclusive). ``A`` (n, J, 12) float32 rows of the rest->posed transforms; ``vsb``
-        block-planar shaped rest vertices; correctives per ``mode``: 0 none, 1 ``corr32`` (n, n_blocks·48)
-        float32, 2 ``corr16`` the same as bfloat16 bits, holding the columns of blocks ``blk0..blk1``; blocks: ``bptr`` (n_blocks+1,), ``bjoints``, ``bw``
-        (flat, 16 weights per (block, joint)); ``trans`` (n, 3); ``out3`` (n, V, 3) float32. ``nbw`` must equal
+        then the vertex transform. ``A`` (n, J, 12) float32 rows of the rest->posed transforms; ``vsb``
+        block-planar shaped rest vertices; correctives per ``mode``: 0 none, 1 ``corr32`` (n, n_blocks·3·BLOCK)
+        float32, 2 ``corr16`` the same as bfloat16 bits; blocks: ``bptr`` (n_blocks+1,), ``bjoints``, ``bw``
+        (flat, BLOCK weights per (block, joint)); ``trans`` (n, 3); ``out3`` (n, V, 3) float32. ``nbw`` must equal
         ``BLOCK``: passed at run time because LLVM's loop vectoriser handles these loops, while with a constant
         trip count they are unrolled first and then left scalar (measured: 2.5x slower).
         """
         n = A.shape[0]
         V = out3.shape[1]
+        nblk = bptr.shape[0] - 1
         out = out3.reshape(n, 3 * V)
         M = np.empty(12 * BLOCK, np.float32)
         xb = np.empty(3 * BLOCK, np.uint32)
         X = xb.view(np.float32)
-        O = np.empty(3 * BLOCK, np.float32)
         for t in range(n):
-            At = A[t]
+            At = A[t]  # row views once per frame: a view per block costs ~30 % of the kernel
             ot = out[t]
+            ct = corr16[t if mode == 2 else 0]
+            c32 = corr32[t if mode == 1 else 0]
             tx = trans[t, 0]
             ty = trans[t, 1]
             tz = trans[t, 2]
-            for blk in range(blk0, blk1):
+            for blk in range(nblk):  # (a range(b0, b1) here measured 2.5x slower: keep whole-model calls)
                 q0 = bptr[blk]
                 for q in range(q0, bptr[blk + 1]):
                     j = bjoints[q]
@@ -247,33 +248,27 @@ if numba is not None:
                         M[10 * BLOCK + i] += w * a10
                         M[11 * BLOCK + i] += w * a11
                 base = blk * 3 * BLOCK
-                cbase = (blk - blk0) * 3 * BLOCK
                 if mode == 2:
-                    ct = corr16[t]
                     for i in range(3 * nbw):
-                        xb[i] = np.uint32(ct[cbase + i]) << 16
+                        xb[i] = np.uint32(ct[base + i]) << 16
                     for i in range(3 * nbw):
                         X[i] += vsb[base + i]
                 elif mode == 1:
-                    c32 = corr32[t]
                     for i in range(3 * nbw):
-                        X[i] = vsb[base + i] + c32[cbase + i]
+                        X[i] = vsb[base + i] + c32[base + i]
                 else:
                     for i in range(3 * nbw):
                         X[i] = vsb[base + i]
-                for i in range(nbw):
+                o3 = 3 * blk * BLOCK
+                for i in range(min(nbw, V - blk * BLOCK)):  # straight into the interleaved (V, 3) output row
                     px = X[i]
                     py = X[BLOCK + i]
                     pz = X[2 * BLOCK + i]
-                    O[3 * i] = M[i] * px + M[BLOCK + i] * py + M[2 * BLOCK + i] * pz + M[3 * BLOCK + i] + tx
-                    O[3 * i + 1] = (M[4 * BLOCK + i] * px + M[5 * BLOCK + i] * py + M[6 * BLOCK + i] * pz
-                                    + M[7 * BLOCK + i] + ty)
-                    O[3 * i + 2] = (M[8 * BLOCK + i] * px + M[9 * BLOCK + i] * py + M[10 * BLOCK + i] * pz
-                                    + M[11 * BLOCK + i] + tz)
-                v0 = blk * BLOCK
-                m3 = 3 * min(BLOCK, V - v0)
-                for i in range(m3):
-                    ot[3 * v0 + i] = O[i]
+                    ot[o3 + 3 * i] = M[i] * px + M[BLOCK + i] * py + M[2 * BLOCK + i] * pz + M[3 * BLOCK + i] + tx
+                    ot[o3 + 3 * i + 1] = (M[4 * BLOCK + i] * px + M[5 * BLOCK + i] * py + M[6 * BLOCK + i] * pz
+                                          + M[7 * BLOCK + i] + ty)
+                    ot[o3 + 3 * i + 2] = (M[8 * BLOCK + i] * px + M[9 * BLOCK + i] * py + M[10 * BLOCK + i] * pz
+                                          + M[11 * BLOCK + i] + tz)
 
 
 def _skin_kernel():
@@ -281,14 +276,19 @@ def _skin_kernel():
 
 
 def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_correctives=True, chunk=256,
-            corrective_precision="auto"):
-    """CPU LBS (see module docstring): vertices (T, V, 3), joints (T, J, 3), float32 m."""
+            corrective_precision="auto", out: np.ndarray | None = None):
+    """CPU LBS (see module docstring): vertices (T, V, 3), joints (T, J, 3), float32 m.
+
+    ``out``: an optional C-contiguous float32 (T, V, 3) array to write the vertices into (returned). Reusing one
+    across calls saves the first-touch page faults of a fresh array: 17 µs per SMPL-X frame with transparent huge
+    pages, 55 µs without, and up to ~200 µs when the kernel has to compact memory for them (measured here).
+    """
     precision = resolve_precision(corrective_precision)
     pose = np.asarray(pose, dtype=np.float64)
     T, J, _ = pose.shape
     V = v_shaped.shape[0]
     tr = np.zeros((T, 3)) if trans is None else np.asarray(trans, dtype=np.float64)
-    verts = np.empty((T, V, 3), dtype=np.float32)
+    verts = _check_out(out, (T, V, 3))
     joints_out = np.empty((T, J, 3), dtype=np.float32)
     vs32 = np.ascontiguousarray(v_shaped, dtype=np.float32)
     vsb = cache.planar(vs32.reshape(-1))
@@ -305,19 +305,18 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
         A = np.concatenate([Rg, tA[..., None]], axis=-1)  # (n, J, 3, 4): x -> R x + t (rest frame -> posed)
         feat = basis = None
         if pose_correctives:
-            feat = np.ascontiguousarray((axis_angle_to_matrix(p[:, 1:]).astype(np.float32) - eye).reshape(n, -1))
+            # bf16: float32 Rodrigues (its 1e-7 error is far below the bf16 rounding; 1.5x faster than float64)
+            aa = p[:, 1:] if precision == "fp32" else p[:, 1:].astype(np.float32)
+            feat = np.ascontiguousarray((axis_angle_to_matrix(aa).astype(np.float32) - eye).reshape(n, -1))
             feat, basis = cache.active(feat, J - 1, precision)
         off = np.ascontiguousarray(tr[s:s + n], dtype=np.float32)
-        if kernel is not None:  # fused block-sparse skinning + corrective add (numba), tile by tile
-            A12 = np.ascontiguousarray(A.reshape(n, J, 12))
-            mode = 0 if feat is None else (1 if precision == "fp32" else 2)
-            for b0 in range(0, cache.n_blocks, TILE_BLOCKS):
-                b1 = min(cache.n_blocks, b0 + TILE_BLOCKS)
-                corr = None if feat is None else _corrective_gemm(feat, basis, precision, b0, b1)
-                kernel(A12, vsb, corr if mode == 1 else empty32, corr if mode == 2 else empty16, mode, b0, b1,
-                       cache.block_ptr, cache.block_joints, cache.block_weights, off, verts[s:s + n], BLOCK)
+        corr = None if feat is None else _corrective_gemm(feat, basis, precision, 0, cache.n_blocks)
+        if kernel is not None:  # fused block-sparse skinning + corrective add (numba)
+            mode = 0 if corr is None else (1 if precision == "fp32" else 2)
+            kernel(np.ascontiguousarray(A.reshape(n, J, 12)), vsb, corr if mode == 1 else empty32,
+                   corr if mode == 2 else empty16, mode, cache.block_ptr, cache.block_joints, cache.block_weights,
+                   off, verts[s:s + n], BLOCK)
         else:  # scipy CSR product + per-vertex transform
-            corr = None if feat is None else _corrective_gemm(feat, basis, precision, 0, cache.n_blocks)
             if corr is None:
                 vp = np.broadcast_to(vs32, (n, V, 3))
             else:
@@ -331,8 +330,17 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
     return verts, joints_out
 
 
+def _check_out(out, shape) -> np.ndarray:
+    if out is None:
+        return np.empty(shape, dtype=np.float32)
+    if out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous or not out.flags.writeable:
+        raise ValueError(f"out must be a writeable C-contiguous float32 array of shape {shape}, got "
+                         f"{out.dtype} {out.shape}")
+    return out
+
+
 def lbs_torch(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_correctives=True, chunk=256,
-              device="cpu"):
+              device="cpu", out: np.ndarray | None = None):
     import torch
     from smplx.lbs import batch_rigid_transform, batch_rodrigues
 
@@ -347,7 +355,7 @@ def lbs_torch(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pos
     Jt = torch.as_tensor(rest, dtype=torch.float32, device=device)
     par = torch.as_tensor(np.asarray(parents), device=device)
     eye = torch.eye(3, device=device)
-    verts = np.empty((T, vs.shape[0], 3), dtype=np.float32)
+    verts = _check_out(out, (T, vs.shape[0], 3))
     joints = np.empty((T, J, 3), dtype=np.float32)
     with torch.no_grad():
         for s in range(0, T, chunk):
