@@ -18,8 +18,7 @@ import warnings
 import numpy as np
 import pytest
 
-from interprior.body_models import BodyModel, write_synthetic_model
-from interprior.body_models import lbs
+from interprior.body_models import BodyModel, lbs, write_synthetic_model
 from interprior.geometry.rotations import axis_angle_to_matrix
 
 torch = pytest.importorskip("torch")

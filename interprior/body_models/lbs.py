@@ -193,7 +193,7 @@ if numba is not None:
         xb = np.empty(3 * BLOCK, np.uint32)
         X = xb.view(np.float32)
         for t in range(n):
-            At = A[t]  # row views once per frame: a view per block costs ~30 % of the kernel
+            At = A[t]  # row views once per frame, not per block
             ot = out[t]
             ct = corr16[t if mode == 2 else 0]
             c32 = corr32[t if mode == 1 else 0]
@@ -293,6 +293,7 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
     vs32 = np.ascontiguousarray(v_shaped, dtype=np.float32)
     vsb = cache.planar(vs32.reshape(-1))
     rest64 = np.asarray(rest, dtype=np.float64)
+    rest32 = rest64.astype(np.float32)
     eye = np.eye(3, dtype=np.float32)
     kernel = _skin_kernel()
     empty32, empty16 = np.zeros((1, 1), np.float32), np.zeros((1, 1), np.uint16)
@@ -300,9 +301,11 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
         p = pose[s:s + chunk]
         n = p.shape[0]
         joints, gq = forward_kinematics(p, rest64, parents, None, dtype=np.float64)
-        Rg = quat_to_matrix(gq).astype(np.float32)  # (n, J, 3, 3) global rotations
-        tA = joints.astype(np.float32) - np.einsum("njab,jb->nja", Rg, rest64.astype(np.float32))
-        A = np.concatenate([Rg, tA[..., None]], axis=-1)  # (n, J, 3, 4): x -> R x + t (rest frame -> posed)
+        A = np.empty((n, J, 3, 4), np.float32)  # x -> R x + t (rest frame -> posed), R the global rotation
+        Rg = A[..., :3]
+        Rg[...] = quat_to_matrix(gq.astype(np.float32))
+        A[..., 3] = joints - (Rg[..., 0] * rest32[:, 0, None] + Rg[..., 1] * rest32[:, 1, None]
+                              + Rg[..., 2] * rest32[:, 2, None])  # t = J - R J_rest (3x faster than einsum)
         feat = basis = None
         if pose_correctives:
             # bf16: float32 Rodrigues (its 1e-7 error is far below the bf16 rounding; 1.5x faster than float64)
@@ -313,7 +316,7 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
         corr = None if feat is None else _corrective_gemm(feat, basis, precision, 0, cache.n_blocks)
         if kernel is not None:  # fused block-sparse skinning + corrective add (numba)
             mode = 0 if corr is None else (1 if precision == "fp32" else 2)
-            kernel(np.ascontiguousarray(A.reshape(n, J, 12)), vsb, corr if mode == 1 else empty32,
+            kernel(A.reshape(n, J, 12), vsb, corr if mode == 1 else empty32,
                    corr if mode == 2 else empty16, mode, cache.block_ptr, cache.block_joints, cache.block_weights,
                    off, verts[s:s + n], BLOCK)
         else:  # scipy CSR product + per-vertex transform
