@@ -1,7 +1,7 @@
 """Retargeting to the G1: ours (batched whole-sequence Gauss-Newton) vs the GMR-style mink baseline, side by side.
 
 Inputs (real fixtures, ../shared/fixtures): the InterMimic .pt clips (table carry x2, chair, plastic box) and the
-BEHAVE backpack sequence, converted with ``interprior.datasets``.  Both methods get the same sequences, the same
+BEHAVE backpack sequence (1,981 frames), converted with ``interprior.datasets``.  Both methods get the same sequences, the same
 object SDF grids (built once per object beforehand, timed separately) and are scored by the same metrics
 (``interprior.retarget.metrics``).  Timing: CPU seconds of this process (``time.process_time``, torch single
 threaded) for the retarget itself -- targets, solve and MuJoCo FK of the output -- per core; metrics and contact
@@ -101,6 +101,14 @@ def main() -> None:
         table.add_row(c, *[f"{rows[m][c]:.4g}" if isinstance(rows[m].get(c), float) else str(rows[m].get(c))
                            for m in ("gmr", "ours")])  # fmt: skip
     Console().print(table)
+    seq_table = Table(title="ours per sequence (object penetration = any collision sample > 1 cm inside)")
+    for c in ("sequence", "frames", "pen_object_frac", "pen_object_max_m", "contact_error_m", "foot_sliding_frac",
+              "pen_floor_max_m"):  # fmt: skip
+        seq_table.add_column(c, justify="left" if c == "sequence" else "right")
+    for sid, m in per["ours"].items():
+        seq_table.add_row(sid, str(m["frames"]), *[f"{m[c]:.4g}" for c in ("pen_object_frac", "pen_object_max_m",
+                          "contact_error_m", "foot_sliding_frac", "pen_floor_max_m")])  # fmt: skip
+    Console().print(seq_table)
     Console().print(f"object SDF grids (once per object, shared by both): {t_grid:.2f} CPU s for {len(grids)} objects")
     out = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
            "torch": torch.__version__, "sdf_grid_cpu_s": t_grid, "rows": rows, "per_sequence": per,
@@ -115,6 +123,7 @@ def main() -> None:
         "penetration": ours["pen_object_frac"] <= gmr["pen_object_frac"] and ours["pen_floor_frac"] <= gmr["pen_floor_frac"],
         "speed": ours["frames_per_s"] >= gmr["frames_per_s"],
         "speed_1000fps": ours["frames_per_s"] >= 1000,
+        "no_object_penetration_beyond_1cm": ours["pen_object_frac"] == 0.0,
     }
     print("ours better/at least as good:", json.dumps(verdict))
 

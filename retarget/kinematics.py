@@ -184,7 +184,16 @@ def forward(tree: KinematicTree, x: torch.Tensor, root_ref: torch.Tensor) -> FkR
 
 
 def points_world(fk: FkResult, body: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
-    """World positions (N,K,3) m of K points given by ``body (K,)`` indices and ``local (K,3)`` m offsets."""
+    """World positions (N,K,3) m of K points given by ``body (K,)`` indices and ``local (K,3)`` m offsets.
+
+    Many points sorted by body (the collision samples) go body by body, one batched matmul each, instead of
+    gathering an (N,K,3,3) rotation array (measured 3x faster for 468 samples x 1,981 frames)."""
+    if len(body) >= 64 and bool((body[1:] >= body[:-1]).all()):
+        ub, cnt = torch.unique_consecutive(body, return_counts=True)
+        n = fk.pos.shape[0]
+        parts = [torch.baddbmm(fk.pos[:, b, :, None], fk.rot[:, b], loc.T.expand(n, 3, len(loc)))
+                 for b, loc in zip(ub.tolist(), torch.split(local, cnt.tolist()), strict=True)]  # fmt: skip
+        return torch.cat(parts, 2).transpose(1, 2)
     return fk.pos[:, body] + (fk.rot[:, body] @ local[:, :, None])[..., 0]
 
 

@@ -3,7 +3,10 @@
 Per sequence, from the robot's world body poses (MuJoCo FK of the written ``dof_pos``) and the source:
 
 * ``pen_floor_frac`` / ``pen_floor_max_m``: fraction of frames in which some robot collision-surface sample lies
-  more than 1 cm below the floor (z < -0.01 m), and the deepest penetration (m, >= 0);
+  more than 1 cm below the floor (z < -0.01 m), and the deepest penetration (m, >= 0).  Samples: every collision
+  primitive of the robot, capsules/spheres as swept spheres (clearance = centre distance - radius), box and
+  cylinder faces every 1.5 cm (``robot.METRIC_SPACING``), denser than the solver's own samples so that the
+  metric checks the geometry rather than the points the solver constrained;
 * ``pen_object_frac`` / ``pen_object_max_m``: the same against the object (signed distance < -0.01 m through the
   object's SDF, object frame);
 * ``foot_sliding_frac``: over the frames where the SOURCE toe is stuck (xy displacement <= 1 cm/frame, on the
@@ -81,8 +84,10 @@ def robot_metrics(seq: Sequence, robot: RobotModel, grid=None) -> dict:
     """Metrics that need only the robot sequence (+ the object's SdfGrid, object frame, when given)."""
     h = seq.human
     fk = _fk(robot, seq)
-    pc = K.points_world(fk, robot.col_body, robot.col_local)  # (T,P,3) swept-sphere centres
-    rad = robot.col_radius  # (P,) m: clearance = distance of the centre - radius
+    from interprior.retarget.robot import metric_surface
+
+    body, local_pts, rad = metric_surface(robot.name)  # dense samples, not the solver's (docstring)
+    pc = K.points_world(fk, body, local_pts)  # (T,P,3) swept-sphere centres; clearance = distance - radius
     low = (pc[..., 2] - rad).min(1).values.numpy()
     out = {"frames": int(seq.num_frames)}
     out["pen_floor_frac"] = float(np.mean(low < -PEN_TOL))

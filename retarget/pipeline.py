@@ -38,6 +38,9 @@ class RetargetConfig:
     scaling: ScalingConfig = field(default_factory=ScalingConfig)
     targets: TG.TargetConfig = field(default_factory=TG.TargetConfig)
     solver: SV.SolverConfig = field(default_factory=SV.SolverConfig)
+    surface_spacing: float = 0.06  # m, solver collision samples on box/cylinder faces (robot.load_robot)
+    surface_max_points: int = 48  # per body
+    face_radius: float = 0.04  # m, largest inscribed sphere covering box faces (robot.face_spheres)
     sdf_resolution: int = 64  # object SDF grid samples along the longest axis when the asset has none
     batch_frames: int = 3000  # sequences are solved together up to this many frames
     contacts: bool = True  # recompute contact/* on the robot
@@ -164,7 +167,7 @@ def retarget_sequences(
     import time
 
     cfg = cfg or RetargetConfig()
-    robot = load_robot(cfg.robot)
+    robot = load_robot(cfg.robot, cfg.surface_spacing, cfg.surface_max_points, cfg.face_radius)
     grids = {} if grids is None else grids
     t0 = time.process_time()
     for s in seqs:

@@ -41,7 +41,7 @@ def frame_clearance(tree: K.KinematicTree, prob, x: torch.Tensor, frames: torch.
     pc = K.points_world(fk, prob.col_body, prob.col_local)
     local = (pc - prob.obj_pos[f, None]) @ prob.obj_rot[f]
     near = near_object(dataclasses.replace(prob, obj_box=None if prob.obj_box is None else prob.obj_box[f]), local,
-                       float(rad.max()))
+                       rad)
     out = torch.full((len(f),), float("inf"), dtype=x.dtype)
     if len(near[0]):
         sd, _ = prob.sdf(local[near], f[near[0]])

@@ -52,10 +52,12 @@ class RobotModel:
         return self.tree.dof_names
 
 
-def proxy_spheres(prims, tree: K.KinematicTree) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def proxy_spheres(prims, tree: K.KinematicTree, step: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sphere proxies ``(body (Q,), centre (Q,3) m in the body frame, radius (Q,) m)`` of collision primitives
     (:class:`interprior.embodiments.CollisionPrimitive`): capsules/cylinders as 3 spheres along their axis, boxes as
-    spheres of the smallest half-extent on a grid spaced at most that radius, spheres as themselves."""
+    spheres of the smallest half-extent on a grid spaced at most ``step`` times that radius (inscribed: the union
+    stays inside the box; its faces dip by at most ``r (1 - sqrt(1 - step**2 / 4))`` between centres), spheres as
+    themselves."""
     from interprior.geometry import rotations as R
 
     body, cen, rad = [], [], []
@@ -68,7 +70,7 @@ def proxy_spheres(prims, tree: K.KinematicTree) -> tuple[np.ndarray, np.ndarray,
         elif p.kind == "box":  # spheres of the smallest half-extent on a grid over the two larger axes
             half = np.asarray(p.size, np.float64)
             r = float(half.min())
-            axes = [np.linspace(-(h - r), h - r, int(np.ceil((h - r) / r)) + 1) if h > r else np.zeros(1)
+            axes = [np.linspace(-(h - r), h - r, int(np.ceil((h - r) / (step * r))) + 1) if h > r else np.zeros(1)
                     for h in half]  # fmt: skip
             local = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
             rr = np.full(len(local), r)
@@ -82,19 +84,67 @@ def proxy_spheres(prims, tree: K.KinematicTree) -> tuple[np.ndarray, np.ndarray,
     return np.asarray(body, np.int64), np.concatenate(cen), np.concatenate(rad)
 
 
-def _surface(model, body_names: list[str], spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def face_spheres(prims, tree: K.KinematicTree, radius: float = 0.05, step: float = 0.6
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Swept-sphere samples ``(body (Q,), centre (Q,3) m body frame, radius (Q,) m)`` covering the faces of box and
+    cylinder primitives from inside: spheres of radius ``r = min(radius, smallest half-extent)`` touching each
+    face, centres on a grid spaced ``step * r`` (a flat object pressing a face between centres enters by at most
+    ``r (1 - sqrt(1 - step**2 / 2))``, 4 mm at the defaults), so the union never leaves the primitive.  Cylinders:
+    their proxy spheres (:func:`proxy_spheres`: three along the axis, conservative at the flat ends)."""
+    from interprior.geometry import rotations as R
+
+    body, cen, rad = [], [], []
+    for p in prims:
+        if p.kind != "box":
+            b, c, r = proxy_spheres([p], tree)
+            body.append(b), cen.append(c), rad.append(r)
+            continue
+        half = np.asarray(p.size, np.float64)
+        r = float(min(radius, half.min()))
+        inner = half - r  # centres live in this box
+        axes = [np.linspace(-a, a, int(np.ceil(2 * a / (step * r))) + 1) if a > 1e-9 else np.zeros(1) for a in inner]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        shell = grid[np.any(np.isclose(np.abs(grid), inner, atol=1e-9), axis=1)]  # centres touching a face
+        rot = R.quat_to_matrix(np.asarray(p.quat, np.float64))
+        body.append(np.full(len(shell), tree.body_index(p.body)))
+        cen.append(shell @ rot.T + np.asarray(p.pos))
+        rad.append(np.full(len(shell), r))
+    return np.concatenate(body).astype(np.int64), np.concatenate(cen), np.concatenate(rad)
+
+
+def _surface(model, body_names: list[str], spacing: float, max_points: int = 48
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Collision-surface samples ``(points (P,3) m body frame, body index (P,), radius (P,) m)``: capsules and
     spheres are swept spheres (axis samples with the capsule radius), boxes surface points with radius 0
     (:mod:`interprior.features.body_surface`).  A sample's clearance is ``distance(centre) - radius``."""
     from interprior.features.body_surface import surface_from_mjmodel
 
-    surf = surface_from_mjmodel(model, body_names, spacing=spacing, min_points=4, max_points=48)
+    surf = surface_from_mjmodel(model, body_names, spacing=spacing, min_points=4, max_points=max_points)
     return surf.points.astype(np.float64), surf.body_index.astype(np.int64), surf.radius.astype(np.float64)
 
 
+#: Collision samples of the metrics (m, per body at most 400): dense enough that an object edge or corner cannot
+#: hide between samples (measured on the benchmark clips: with the solver's 6 cm samples a 1.5 cm check found
+#: frames > 1 cm deep that the 6 cm samples called clean; 2 and 3 cm checks still missed some of them).
+METRIC_SPACING = 0.015
+
+
 @lru_cache(maxsize=4)
-def load_robot(name: str = "g1", surface_spacing: float = 0.06) -> RobotModel:
-    """Compile ``get_embodiment(name)`` and bind its keypoint map; cached per process."""
+def metric_surface(name: str = "g1") -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(body (P,), local (P,3) m, radius (P,) m)`` collision samples of the penetration metrics
+    (:data:`METRIC_SPACING`), independent of the solver's own (coarser) samples; cached per process."""
+    robot = load_robot(name)
+    pts, idx, rad = _surface(robot.model, list(robot.tree.body_names), METRIC_SPACING, max_points=400)
+    return torch.from_numpy(idx), torch.from_numpy(pts), torch.from_numpy(rad)
+
+
+@lru_cache(maxsize=8)
+def load_robot(name: str = "g1", surface_spacing: float = 0.06, surface_max_points: int = 48,
+               face_radius: float = 0.04) -> RobotModel:
+    """Compile ``get_embodiment(name)`` and bind its keypoint map, with collision samples every
+    ``surface_spacing`` m on box/cylinder faces (at most ``surface_max_points`` per body; capsules and spheres are
+    swept spheres whatever the spacing) plus :func:`face_spheres` of radius <= ``face_radius`` m on box faces;
+    cached per process."""
     from interprior.embodiments import get_embodiment
 
     emb = get_embodiment(name)
@@ -103,7 +153,15 @@ def load_robot(name: str = "g1", surface_spacing: float = 0.06) -> RobotModel:
     kmap = keypoint_map(emb.kind if emb.kind in ("g1",) else name)
     kp_body = torch.tensor([tree.body_index(k.robot_body) for k in kmap.keypoints])
     kp_local = torch.tensor([k.offset for k in kmap.keypoints], dtype=torch.float64)
-    pts, idx, rad = _surface(model, list(tree.body_names), surface_spacing)
+    pts, idx, rad = _surface(model, list(tree.body_names), surface_spacing, surface_max_points)
+    # box and cylinder faces: the surface samples above sit up to surface_spacing apart, so an object edge can
+    # press between them; inscribed spheres cover the faces (dip <= 3 % of r at step 0.5) for a few samples each
+    flat = [p for p in emb.collision_primitives() if p.kind in ("box", "cylinder")]
+    if flat:
+        fb, fc, fr = face_spheres(flat, tree, radius=face_radius)
+        pts, idx, rad = np.concatenate([pts, fc]), np.concatenate([idx, fb]), np.concatenate([rad, fr])
+    order = np.argsort(idx, kind="stable")  # sorted by body: kinematics.points_world goes body by body
+    pts, idx, rad = pts[order], idx[order], rad[order]
     sole_body = torch.tensor([tree.body_index(f[0]) for f in kmap.feet])
     sole_local = torch.tensor([f[1] for f in kmap.feet], dtype=torch.float64)
     sph_body, sph_c, sph_r = proxy_spheres(emb.collision_primitives(), tree)

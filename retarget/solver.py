@@ -48,7 +48,7 @@ class SolverConfig:
     w_floor: float = 20.0
     w_hand: float = 8.0  # measured on the benchmark clips: 4 -> 8 halves the contact error, penetration unchanged
     w_object: float = 20.0
-    object_margin: float = 0.003  # m, clearance kept from the object surface
+    object_margin: float = 0.008  # m, clearance kept at the solver samples (the surface between them sags in)
     object_in_warmup: bool = True  # object term active from the first iteration (no deep embedding to undo)
     object_step: float = 0.0  # m: most inward motion per iteration of a watched sample beyond the margin (0 = off)
     object_zone: float = 0.1  # m: samples within this clearance of the margin are watched by the step guard
@@ -66,8 +66,8 @@ class SolverConfig:
     floor_projection: bool = True  # final hard floor: lift frames whose lowest collision sample is below z = 0
     cg_iterations: int = 15  # PCG iterations per Gauss-Newton step (8 during the warm-up)
     refine_rounds: int = 4  # sparse object refinement rounds (interprior.retarget.refine), 0 = off
-    refine_iterations: int = 6  # Gauss-Newton iterations per round, only on frames still inside the object
-    refine_below: float = -0.005  # m: frames whose least clearance is below this are refined (metric: -0.01)
+    refine_iterations: int = 4  # Gauss-Newton iterations per round, only on frames still inside the object
+    refine_below: float = -0.001  # m: frames whose least sample clearance is below this are refined
     refine_pad: int = 2  # free frames on each side of a refined frame
     refine_reseed: bool = True  # restart refined frames from the interpolation of their clean neighbours
     refine_object_step: float = 0.02  # m: the step guard (object_step) during the refinement only
@@ -193,9 +193,23 @@ class _Normal:
         self.cost += float((r * r).sum())
 
     def add_rows(self, t: torch.Tensor, r: torch.Tensor, J: torch.Tensor) -> None:
-        """Sparse rows: frame ``t (M,)``, residual ``r (M,)``, Jacobian ``J (M, n)``."""
-        self.H.index_add_(0, t, J[:, :, None] * J[:, None, :])
-        self.g.index_add_(0, t, J * r[:, None])
+        """Sparse rows: frame ``t (M,)``, residual ``r (M,)``, Jacobian ``J (M, n)``.  The rows are packed per frame
+        (frames with rows only, padded to the largest count) and multiplied as one batched ``J'J``: the (M, n, n)
+        outer products of an ``index_add`` measured as the largest cost once thousands of samples are active."""
+        if len(t) == 0:
+            return
+        if len(t) > 1 and not bool((t[1:] >= t[:-1]).all()):
+            o = torch.argsort(t, stable=True)
+            t, r, J = t[o], r[o], J[o]
+        frames, cnt = torch.unique_consecutive(t, return_counts=True)
+        slot = torch.repeat_interleave(torch.arange(len(frames)), cnt)
+        pos = torch.arange(len(t)) - (torch.cumsum(cnt, 0) - cnt)[slot]
+        Jp = J.new_zeros(len(frames), int(cnt.max()), J.shape[1])
+        rp = r.new_zeros(len(frames), Jp.shape[1])
+        Jp[slot, pos], rp[slot, pos] = J, r
+        Jt = Jp.transpose(1, 2)
+        self.H.index_add_(0, frames, Jt @ Jp)
+        self.g.index_add_(0, frames, (Jt @ rp[..., None])[..., 0])
         self.cost += float((r * r).sum())
 
 
@@ -379,7 +393,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         guard = None  # (frames, d clearance/dx, allowed inward motion (m)) of the samples near the object
         if obj_on:
             local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot  # object frame, row vectors
-            near = near_object(prob, local, float(rad.max()) + cfg.object_margin)
+            near = near_object(prob, local, rad + cfg.object_margin)
             sd_near, grad_near = prob.sdf(local[near], near[0])
             sd_near = sd_near - rad[near[1]]  # clearance of the swept sphere
             # rows: samples inside the margin; with the step guard also those within object_zone of it
@@ -448,15 +462,19 @@ def _object_step_scale(d: torch.Tensor, frames: torch.Tensor, jn: torch.Tensor, 
     return torch.ones(len(d), dtype=d.dtype).scatter_reduce_(0, frames, ratio, reduce="amin")
 
 
-def near_object(prob: Problem, local: torch.Tensor, reach: float) -> tuple[torch.Tensor, torch.Tensor]:
+def near_object(prob: Problem, local: torch.Tensor, reach) -> tuple[torch.Tensor, torch.Tensor]:
     """``(frame, sample)`` indices of the object-frame samples ``local (T,P,3)`` m that can be within ``reach`` m
     of the object: inside its SDF grid box grown by ``reach`` (outside, the lookup is at least the padding plus
     the distance to the box), else inside its bounding sphere (``obj_radius + reach``).  The box is several
     times smaller than the sphere for flat or long objects, so fewer samples go to the SDF lookup."""
+    reach = torch.as_tensor(reach, dtype=local.dtype)
+    if reach.ndim:  # per sample (P,)
+        reach = reach[None, :, None]
     if prob.obj_box is not None:
         lo, hi = prob.obj_box[:, None, 0] - reach, prob.obj_box[:, None, 1] + reach
         return torch.nonzero(((local > lo) & (local < hi)).all(-1), as_tuple=True)
-    return torch.nonzero((local * local).sum(-1) < (prob.obj_radius + reach) ** 2, as_tuple=True)
+    r = reach[..., 0] if reach.ndim else reach
+    return torch.nonzero((local * local).sum(-1) < (prob.obj_radius + r) ** 2, as_tuple=True)
 
 
 def _radius(prob: Problem) -> torch.Tensor:

@@ -84,6 +84,18 @@ def test_point_jacobians_match_finite_differences(g1):
     assert torch.allclose(Jd, (Jn[t, k] * nrm[:, :, None]).sum(1), atol=1e-5)
 
 
+def test_points_world_body_by_body_equals_the_gather(g1):
+    _, tree = g1
+    x, ref = _random_x(tree, 4, seed=6)
+    fk = K.forward(tree, x, ref)
+    body = torch.sort(torch.randint(0, len(tree.body_names), (80,))).values  # sorted: the body-by-body path
+    local = torch.tensor(np.random.default_rng(7).normal(size=(80, 3)) * 0.1)
+    expect = fk.pos[:, body] + torch.einsum("nkij,kj->nki", fk.rot[:, body], local)
+    assert torch.allclose(K.points_world(fk, body, local), expect, atol=1e-12)
+    perm = torch.randperm(80)  # unsorted: the gather path, same points
+    assert torch.allclose(K.points_world(fk, body[perm], local[perm]), expect[:, perm], atol=1e-12)
+
+
 def test_right_jacobian_first_order():
     rng = np.random.default_rng(3)
     v = torch.tensor(rng.normal(size=(8, 3)))
