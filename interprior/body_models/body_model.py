@@ -195,7 +195,7 @@ class BodyModel:
         pose = self._with_mean(pose)
         return forward_kinematics(pose, self.rest_joints(betas), self.parents, trans, dtype=dtype)
 
-    def vertices(self, pose, trans=None, betas=None, *, pose_correctives: bool = True, chunk: int = 256,
+    def vertices(self, pose, trans=None, betas=None, *, pose_correctives: bool = True, chunk: int = 512,
                  device: str = "cpu", backend: str = "auto", corrective_precision: str = "auto",
                  out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Full-vertex path (LBS equal to smplx's): vertices (T, V, 3) and joints (T, J, 3), metres, float32.

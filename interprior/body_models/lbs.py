@@ -2,28 +2,33 @@
 
 Two implementations (same maths as ``smplx.lbs.lbs``; tests check both against smplx):
 
-* ``lbs_cpu`` — rigid transforms from our FK kernel, pose correctives as one GEMM per chunk of frames, skinning as
-  **sparse** (SMPL-family weights have a handful of non-zeros per vertex: smplx's dense ``W @ A`` costs V·J·16
-  multiply-adds per frame, the sparse form V·nnz·12) in a numba kernel that also adds the correctives and the
-  translation (fallback without numba: scipy CSR product + einsum).
+* ``lbs_cpu`` — rigid transforms from our FK kernel, pose correctives as one GEMM per chunk of frames, then a numba
+  kernel that skins **block-sparsely** and adds the correctives and the translation in the same pass (fallback
+  without numba: scipy CSR product + einsum). Vertices are taken in blocks of 32; per block only the union of the
+  joints that skin it (~2 on SMPL-X) is blended, SIMD across the block's vertices (smplx's dense ``W @ A`` costs
+  V·J·16 multiply-adds per frame). ~33 µs per SMPL-X frame on one core (the previous per-vertex scalar kernel:
+  ~100 µs; a frames-innermost layout vectorised too, but transposing its output back to (T, V, 3) cost as much).
 * ``lbs_torch`` — torch, dense like smplx (``batch_rigid_transform``), for CUDA devices.
 
-Pose-corrective precision (``corrective_precision``), measured with ``benchmarks/bench_body_models.py`` on one
-core of the 2-core AMD EPYC (Zen 4, avx512_bf16, no AMX) this project runs on — SMPL-X full pose, 486 × 31,425
-GEMM per frame (30.5 MFLOP), which is ~70 % of the vertex cost in float32:
+Pose-corrective precision (``corrective_precision``). Measured on one core of this project's 2-core AMD EPYC
+(Zen 4: avx512_bf16, no AMX); SMPL-X full pose is a 486 × 31,425 GEMM per frame (30.5 MFLOP):
 
-* ``"fp32"`` — exact float32 (numpy sgemm; torch's fp32 matmul, MKL on this AMD CPU, was 1.5x slower). ~300 µs
-  per frame for the GEMM alone, so full-pose SMPL-X cannot reach 5k frames/s on one core in float32.
+* ``"fp32"`` — exact float32 (numpy sgemm, ~300 µs per frame, ~100 GFLOP/s; torch's fp32 matmul, MKL on this
+  CPU, was 1.5x slower). With it full-pose SMPL-X cannot reach 5k frames/s on one core.
 * ``"bf16"`` — posedirs and pose features rounded to bfloat16, products accumulated in float32 by oneDNN
-  (``torch.mm`` on bfloat16 tensors: native ``vdpbf16ps``/AMX), the corrective rounded once to bfloat16 on output
-  (torch's CPU matmul has no float32-output variant for bfloat16 inputs; MKL's ``cblas_gemm_bf16bf16f32`` does,
-  but it runs 3.5x slower than oneDNN here), then added to the float32 rest shape in the skinning kernel. ~2x
-  faster than fp32. Error: each of the three roundings is <= 2^-9 relative, so the vertex error is < 0.4 % of the
-  pose-corrective offset, typically 0.1-0.2 %: ~10 µm on the synthetic model (mm-scale correctives), and for
-  cm-scale correctives (real SMPL-X, bent knees/elbows: 1-3 cm) 20-60 µm, <= 0.1 mm (the bound the tests check
-  against smplx with posedirs scaled to 1 cm per unit feature). The rigid part of LBS stays float32.
-* ``"auto"`` (default) — ``"bf16"`` where the CPU has native bfloat16 dot products (avx512_bf16 or AMX: without
-  them oneDNN emulates bf16 and it is slower than fp32), else ``"fp32"``. The torch (CUDA) path is always fp32.
+  (``torch.mm`` on bfloat16 tensors: ``vdpbf16ps``/AMX), the result rounded to bfloat16 on output (torch's CPU
+  matmul has no float32-output variant for bfloat16 inputs; MKL's ``cblas_gemm_bf16bf16f32`` has one but ran
+  3.5x slower than oneDNN here), widened and added to the float32 rest shape in the skinning kernel. ~150 µs per
+  frame (~205 GFLOP/s, the core's bf16 peak; padding K or N does not help). Error: bfloat16 keeps 8 significant
+  bits (unit roundoff 2^-8), inputs and output are rounded once each, so per coordinate
+  |Δc| <= ~2^-7·Σ_k|f_k·P_k| + 2^-8·|c| (``tests/test_body_models_lbs.py`` checks this bound per vertex against
+  smplx in float64); the blend of rotations does not amplify it. Measured: ~0.4 % of the largest corrective
+  offset — 40 µm max on the synthetic SMPL-X (correctives up to 1 cm, every joint at 0.4 rad std), and with
+  posedirs scaled to 3 cm correctives (bent knees/elbows of the real models) 0.12 mm max, 99.9 % of vertices
+  < 0.06 mm. The rigid part of LBS stays float32. Use ``"fp32"`` where 0.1 mm matters.
+* ``"auto"`` (default) — ``"bf16"`` where the CPU reports native bfloat16 dot products (avx512_bf16 or AMX), else
+  ``"fp32"`` (not measured on such CPUs: there oneDNN has no native bf16 kernel to gain from). The torch (CUDA)
+  path is always float32.
 
 Dropping identity joints from the GEMM (``SkinningCache.active``) is exact and applies to both precisions.
 
@@ -275,10 +280,11 @@ def _skin_kernel():
     return None if numba is None else _skin_blocks
 
 
-def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_correctives=True, chunk=256,
+def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_correctives=True, chunk=512,
             corrective_precision="auto", out: np.ndarray | None = None):
     """CPU LBS (see module docstring): vertices (T, V, 3), joints (T, J, 3), float32 m.
 
+    ``chunk`` frames per GEMM (512: ~3 % faster than 256 on SMPL-X, 32 MB of bf16 correctives per chunk).
     ``out``: an optional C-contiguous float32 (T, V, 3) array to write the vertices into (returned). Reusing one
     across calls saves the first-touch page faults of a fresh array: 17 µs per SMPL-X frame with transparent huge
     pages, 55 µs without, and up to ~200 µs when the kernel has to compact memory for them (measured here).
