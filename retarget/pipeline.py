@@ -74,7 +74,8 @@ def concat_problems(probs: list[SV.Problem]) -> SV.Problem:
     starts = np.cumsum([0] + lens[:-1])
     first = probs[0]
     kw |= {k: getattr(first, k) for k in ("kp_body", "kp_local", "kp_w", "sole_body", "sole_local", "hand_kp",
-                                          "col_body", "col_local", "col_radius", "self_pairs")}  # fmt: skip
+                                          "col_body", "col_local", "col_radius", "self_pairs",
+                                          "self_boxes")}  # fmt: skip
     with_obj = [p for p in probs if p.sdf is not None]
     if with_obj:
         eye = torch.eye(3, dtype=torch.float64)

@@ -46,6 +46,9 @@ class RobotModel:
     sole_local: torch.Tensor  # (F,S,3) m
     self_pairs: tuple[torch.Tensor, ...]  # (sphere body (Q,), centre (Q,3) m, radius (Q,) m, pair a (M,), pair b (M,))
     rest_keypoints: np.ndarray  # (K,3) m, world, at the zero pose standing on the floor
+    #: box primitives kept exact against self-collision spheres: (box body (Kb,), centre (Kb,3) m and rotation
+    #: (Kb,3,3) in the body frame, half extents (Kb,3) m, sphere index (M,) and box index (M,) of each pair)
+    self_boxes: tuple[torch.Tensor, ...] | None = None
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -164,17 +167,30 @@ def load_robot(name: str = "g1", surface_spacing: float = 0.06, surface_max_poin
     pts, idx, rad = pts[order], idx[order], rad[order]
     sole_body = torch.tensor([tree.body_index(f[0]) for f in kmap.feet])
     sole_local = torch.tensor([f[1] for f in kmap.feet], dtype=torch.float64)
-    sph_body, sph_c, sph_r = proxy_spheres(emb.collision_primitives(), tree)
-    qa, qb = [], []
-    for a, b in SELF_PAIRS:
+    prims = emb.collision_primitives()
+    boxes = [p for p in prims if p.kind == "box"]
+    nb_body, nb_c, nb_r = proxy_spheres([p for p in prims if p.kind != "box"], tree)
+    bx_body, bx_c, bx_r = proxy_spheres(boxes, tree)
+    sph_body, sph_c, sph_r = np.r_[nb_body, bx_body], np.r_[nb_c, bx_c], np.r_[nb_r, bx_r]
+    from_box = np.r_[np.zeros(len(nb_body), bool), np.ones(len(bx_body), bool)]
+    box_body = np.array([tree.body_index(p.body) for p in boxes], np.int64)
+    qa, qb, sa, kb = [], [], [], []
+    for a, b in SELF_PAIRS:  # the b side's boxes are exact boxes (sphere-box distance), the rest sphere pairs
         for s in (("left", "right") if "{s}" in a + b else ("",)):
             ia = np.flatnonzero(sph_body == tree.body_index(a.format(s=s)))
-            ib = np.flatnonzero(sph_body == tree.body_index(b.format(s=s)))
+            ib = np.flatnonzero((sph_body == tree.body_index(b.format(s=s))) & ~from_box)
             qa.append(np.repeat(ia, len(ib)))
             qb.append(np.tile(ib, len(ia)))
-    qa, qb = np.concatenate(qa), np.concatenate(qb)
+            ik = np.flatnonzero(box_body == tree.body_index(b.format(s=s)))
+            sa.append(np.repeat(ia, len(ik)))
+            kb.append(np.tile(ik, len(ia)))
     t = torch.from_numpy
-    self_pairs = (t(sph_body), t(sph_c), t(sph_r), t(qa), t(qb))
+    self_pairs = (t(sph_body), t(sph_c), t(sph_r), t(np.concatenate(qa)), t(np.concatenate(qb)))
+    from interprior.geometry import rotations as R
+
+    self_boxes = (t(box_body), torch.tensor([p.pos for p in boxes], dtype=torch.float64),
+                  t(R.quat_to_matrix(np.array([p.quat for p in boxes], np.float64))),
+                  torch.tensor([p.size for p in boxes], dtype=torch.float64), t(np.concatenate(sa)), t(np.concatenate(kb)))
     x0 = torch.zeros(1, tree.num_vars, dtype=torch.float64)
     fk = K.forward(tree, x0, torch.eye(3, dtype=torch.float64)[None])
     ns = sole_local.shape[1]
@@ -182,7 +198,7 @@ def load_robot(name: str = "g1", surface_spacing: float = 0.06, surface_max_poin
     rest = K.points_world(fk, kp_body, kp_local)[0].numpy().copy()
     rest[:, 2] -= float(sole_z)
     return RobotModel(name, model, tree, kmap, kp_body, kp_local, torch.from_numpy(idx), torch.from_numpy(pts),
-                      torch.from_numpy(rad), sole_body, sole_local, self_pairs, rest)  # fmt: skip
+                      torch.from_numpy(rad), sole_body, sole_local, self_pairs, rest, self_boxes)  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------------ object distances

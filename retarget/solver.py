@@ -52,7 +52,7 @@ class SolverConfig:
     object_in_warmup: bool = True  # object term active from the first iteration (no deep embedding to undo)
     object_step: float = 0.0  # m: most inward motion per iteration of a watched sample beyond the margin (0 = off)
     object_zone: float = 0.1  # m: samples within this clearance of the margin are watched by the step guard
-    w_self: float = 10.0
+    w_self: float = 20.0
     self_margin: float = 0.01  # m
     w_dof_prior: float = 0.03
     w_rot_prior: float = 0.05
@@ -109,6 +109,7 @@ class Problem:
     obj_radius: float = 0.0  # m, bounding radius of the object about its frame origin (+ margin)
     obj_box: torch.Tensor | None = None  # (T,2,3) m object-frame box of the SDF grid (low, high corners)
     self_pairs: tuple[torch.Tensor, ...] | None = None
+    self_boxes: tuple[torch.Tensor, ...] | None = None  # sphere-box pairs (robot.RobotModel.self_boxes)
     x0: torch.Tensor | None = None
     col_radius: torch.Tensor | None = None  # (P,) m
     stance_anchor: torch.Tensor | None = None  # (T,F,S,3) m sole targets given from the start (else from warm-up)
@@ -423,6 +424,9 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
                 Jd = (K.normal_jacobian_rows(tree, fk, tt, ab[qq], pa[tt, qq], u, ac)
                       - K.normal_jacobian_rows(tree, fk, tt, bb[qq], pb[tt, qq], u, ac))
                 ne.add_rows(tt, cfg.w_self * (gap[tt, qq] - cfg.self_margin), cfg.w_self * Jd)
+            if prob.self_boxes is not None:
+                tt, r, Jd = _sphere_box_rows(tree, fk, sw, prob.self_pairs, prob.self_boxes, cfg.self_margin, ac)
+                ne.add_rows(tt, cfg.w_self * r, cfg.w_self * Jd)
         # joint-limit awareness: one-sided pull back inside [lo + band, hi - band] so the Gauss-Newton step
         # redistributes motion to free joints instead of pushing into a limit it will be clamped at
         over = torch.clamp(x[:, 6:] - (hi - cfg.limit_band), min=0) + torch.clamp(x[:, 6:] - (lo + cfg.limit_band), max=0)
@@ -450,6 +454,39 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
     anchor = torch.stack(anchors, 1) if anchors is not None else None
     return x, {"cost": log, "cg_iterations": cg, "object_rows_min_clearance": obj_log, "stance_anchor": anchor}
+
+
+def box_distance(q: torch.Tensor, half: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Signed distance (m, negative inside) of box-frame points ``q (..., 3)`` to boxes of half extents
+    ``half (..., 3)`` m, and the unit outward normal (box frame)."""
+    d = q.abs() - half
+    out = d.clamp(min=0)
+    outside = (out * out).sum(-1).sqrt()
+    inside = d.max(-1).values.clamp(max=0)
+    n_in = torch.nn.functional.one_hot(d.argmax(-1), 3).to(q.dtype)
+    n = torch.where((outside > 0)[..., None], out / outside.clamp(min=1e-12)[..., None], n_in) * torch.sign(q)
+    return outside + inside, n
+
+
+def _sphere_box_rows(tree, fk, sw, self_pairs, self_boxes, margin, ac):
+    """Self-collision rows of the sphere-box pairs: ``(frames (M,), residual (M,) m, Jacobian (M, n))`` where a
+    sphere is closer than ``margin`` to a box primitive of another body (exact box distance: sphere proxies of a
+    box round its edges by 0.4 r, which let forearms sink 1-2 cm into the G1 torso box on the benchmark clips)."""
+    sb, _, sr = self_pairs[:3]
+    box_body, box_pos, box_rot, box_half, sa, kb = self_boxes
+    bb = box_body[kb]
+    rb = fk.rot[:, bb] @ box_rot[kb].to(sw.dtype)  # (T, M, 3, 3) box axes in world
+    ob = fk.pos[:, bb] + (fk.rot[:, bb] @ box_pos[kb].to(sw.dtype)[:, :, None])[..., 0]
+    c = sw[:, sa]
+    q = ((c - ob)[..., None, :] @ rb)[..., 0, :]  # box frame
+    dist, n = box_distance(q, box_half[kb].to(sw.dtype))
+    gap = dist - sr[sa]
+    tt, qq = torch.nonzero(gap < margin, as_tuple=True)
+    nw = (rb[tt, qq] @ n[tt, qq, :, None])[..., 0]
+    p = c[tt, qq]
+    jd = (K.normal_jacobian_rows(tree, fk, tt, sb[sa[qq]], p, nw, ac)
+          - K.normal_jacobian_rows(tree, fk, tt, bb[qq], p, nw, ac))
+    return tt, gap[tt, qq] - margin, jd
 
 
 def _object_step_scale(d: torch.Tensor, frames: torch.Tensor, jn: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:

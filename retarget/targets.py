@@ -151,7 +151,7 @@ def build_problem(
         hand_kp=t(hand_kp), hand_contact=t(contact), hand_target=t(hand_target),
         col_body=robot.col_body, col_local=robot.col_local, col_radius=robot.col_radius,
         obj_pos=t(obj_pos) if sdf is not None else None, obj_rot=t(obj_rot) if sdf is not None else None,
-        sdf=sdf, self_pairs=robot.self_pairs, obj_radius=_grid_radius(grid),
+        sdf=sdf, self_pairs=robot.self_pairs, self_boxes=robot.self_boxes, obj_radius=_grid_radius(grid),
         obj_box=t(_grid_box(grid, seq.num_frames)) if sdf is not None else None,
         info={"scale": sinfo, "center_xy": center.tolist(), "stance_frames": stance.sum(0).tolist(),
               "hand_contact_frames": contact.sum(0).tolist(), "object_pos": obj_pos, "object_local_hand": local,

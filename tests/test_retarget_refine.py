@@ -103,6 +103,60 @@ def test_swept_sphere_radius_counts_in_the_clearance(robot):
     assert float(RF.frame_clearance(robot.tree, prob, x)[0]) == pytest.approx(0.0, abs=1e-6)
 
 
+def test_box_distance_hand_values():
+    half = torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64)
+    q = torch.tensor([[0.0, 0.0, 0.0], [0.15, 0.0, 0.0], [0.13, 0.24, 0.0], [0.0, -0.19, 0.1]], dtype=torch.float64)
+    d, n = SV.box_distance(q, half.expand(4, 3))
+    assert d.tolist() == pytest.approx([-0.1, 0.05, 0.05, -0.01])  # centre, face, edge (3-4-5), inside near -y face
+    assert n[1].tolist() == [1.0, 0.0, 0.0] and n[2].tolist() == pytest.approx([0.6, 0.8, 0.0])
+    assert n[3].tolist() == [0.0, -1.0, 0.0]
+
+
+def test_forearm_against_the_torso_box_is_pushed_out(robot):
+    """Self-collision against the exact torso box: keypoint targets of a pose with the left elbow capsule ~3.7 cm
+    inside the G1 torso box give a solution at most 1 cm inside."""
+    tree = robot.tree
+    T = 6
+    x = torch.zeros(T, tree.num_vars, dtype=torch.float64)
+    x[:, 2] = 0.793
+    ref = torch.eye(3, dtype=torch.float64).expand(T, 3, 3).clone()
+    q = tree.dof_names.index("left_shoulder_roll_joint")
+    x[:, 6 + q] = -0.3  # arm swung in towards the chest: the elbow capsule ~3.7 cm inside the torso box
+    e = tree.dof_names.index("left_elbow_joint")
+    x[:, 6 + e] = 0.6
+    fk = K.forward(tree, x, ref)
+    targets = K.points_world(fk, robot.kp_body, robot.kp_local)
+    box = robot.self_boxes
+    k = int(torch.nonzero(box[0] == tree.body_index("torso_link"))[0, 0])
+
+    def depth(xx):
+        f = K.forward(tree, xx, ref)
+        sb, sl, sr = robot.self_pairs[:3]
+        el = torch.nonzero(sb == tree.body_index("left_elbow_link"))[:, 0]
+        c = K.points_world(f, sb[el], sl[el])
+        rb = f.rot[:, box[0][k]] @ box[2][k]
+        ob = f.pos[:, box[0][k]] + f.rot[:, box[0][k]] @ box[1][k]
+        d, _ = SV.box_distance(((c - ob[:, None])[..., None, :] @ rb[:, None])[..., 0, :], box[3][k].expand(len(el), 3))
+        return (d - sr[el]).min()
+
+    nf = robot.sole_local.shape[0]
+    prob = SV.Problem(
+        kp_body=robot.kp_body, kp_local=robot.kp_local, targets=targets,
+        kp_w=torch.ones(len(robot.kp_body), 3, dtype=torch.float64), root_ref=ref,
+        stance=torch.ones(T, nf, dtype=torch.bool), stance_drift=torch.zeros(T, nf, 2, dtype=torch.float64),
+        sole_body=robot.sole_body, sole_local=robot.sole_local, hand_kp=torch.tensor([0]),
+        hand_contact=torch.zeros(T, 1, dtype=torch.bool), hand_target=torch.zeros(T, 1, 3, dtype=torch.float64),
+        col_body=robot.col_body, col_local=robot.col_local, col_radius=robot.col_radius, x0=x.clone(),
+        self_pairs=robot.self_pairs, self_boxes=robot.self_boxes,
+    )  # fmt: skip
+    assert depth(x) < -0.02  # the target pose itself is inside
+    out, _ = SV.solve(tree, prob, SV.SolverConfig())
+    assert depth(out) > -0.01
+    prob.self_boxes = None  # without the box rows the sphere proxies alone let it stay deeper: the test can fail
+    out2, _ = SV.solve(tree, prob, SV.SolverConfig())
+    assert depth(out2) < depth(out)
+
+
 def test_dilate_and_window_starts():
     m = torch.tensor([0, 0, 0, 1, 0, 0, 0, 0, 0, 1], dtype=torch.bool)
     assert RF._dilate(m, 2).int().tolist() == [0, 1, 1, 1, 1, 1, 0, 1, 1, 1]
