@@ -152,3 +152,19 @@ def test_out_buffer_is_filled_and_validated(model):
     np.testing.assert_array_equal(buf, ref)
     with pytest.raises(ValueError, match="out must be"):
         model.vertices(pose, out=np.empty((4, ref.shape[1], 3), np.float32))
+
+
+def test_corrective_offsets_in_smplx_column_order(model):
+    """The GEMM output, mapped back through ``planar_pos``, is feat @ posedirs in smplx's (3V,) column order."""
+    rng = np.random.default_rng(9)
+    pose = rng.normal(0, 0.5, (6, 54, 3))
+    feat = (axis_angle_to_matrix(pose) - np.eye(3)).reshape(6, -1)
+    P = model.arrays.posedirs
+    C, S = feat @ P, np.abs(feat) @ np.abs(P)
+    model.vertices(np.zeros((1, 55, 3)))  # builds the cache
+    cache = model._skin
+    c32 = lbs.corrective_offsets(cache, feat.astype(np.float32), 54, "fp32")[:, cache.planar_pos]
+    np.testing.assert_allclose(c32, C, atol=1e-7)
+    c16 = lbs.bf16_to_f32(lbs.corrective_offsets(cache, feat.astype(np.float32), 54, "bf16"))[:, cache.planar_pos]
+    e = 2 * U + U * U + 486 * 2.0 ** -24
+    assert np.all(np.abs(c16 - C) <= e * S + U * (np.abs(C) + e * S) + 1e-12)

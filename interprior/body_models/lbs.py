@@ -110,7 +110,7 @@ class SkinningCache:
         self.block_ptr = np.concatenate([[0], np.cumsum(used.sum(1))]).astype(np.int64)
         blk, joint = np.nonzero(used)
         self.block_joints = joint.astype(np.int64)
-        self.block_weights = np.ascontiguousarray(Wb[blk, :, joint]).reshape(-1)  # (n_pairs * 16,)
+        self.block_weights = np.ascontiguousarray(Wb[blk, :, joint]).reshape(-1)  # (n_pairs * BLOCK,)
 
     def planar(self, x: np.ndarray) -> np.ndarray:
         """(..., 3V) smplx-interleaved -> (..., n_blocks·3·BLOCK) block-planar (zero padding)."""
@@ -149,25 +149,22 @@ class SkinningCache:
         return np.ascontiguousarray(feat[:, cols]), hit[1]
 
 
-def corrective_offsets(cache: SkinningCache, feat: np.ndarray, n_joints: int, precision: str,
-                       blocks: tuple[int, int] | None = None) -> np.ndarray:
+def corrective_offsets(cache: SkinningCache, feat: np.ndarray, n_joints: int, precision: str) -> np.ndarray:
     """Pose-blend-shape offsets ``feat (n, 9·n_joints) @ posedirs`` -> (n, 3·BLOCK·n_blocks) block-planar, m.
 
     ``"fp32"``: float32. ``"bf16"``: the raw bfloat16 bits as uint16 (the skinning kernel widens them;
     :func:`bf16_to_f32` for other uses). ``feat`` is ``R_j - I`` of the non-root joints, row-major, float32.
-    ``blocks`` (b0, b1): only the columns of vertex blocks b0..b1 (exclusive).
     """
     feat, basis = cache.active(feat, n_joints, precision)
-    return _corrective_gemm(feat, basis, precision, *(blocks or (0, cache.n_blocks)))
+    return _corrective_gemm(feat, basis, precision)
 
 
-def _corrective_gemm(feat, basis, precision: str, b0: int, b1: int) -> np.ndarray:
-    cols = slice(3 * BLOCK * b0, 3 * BLOCK * b1)
+def _corrective_gemm(feat, basis, precision: str) -> np.ndarray:
     if precision == "fp32":
-        return feat @ basis[:, cols]  # numpy sgemm: 1.5x torch's (MKL) fp32 matmul on this CPU
+        return feat @ basis  # numpy sgemm: 1.5x torch's (MKL) fp32 matmul on this CPU
     import torch
 
-    out = torch.mm(torch.from_numpy(feat).to(torch.bfloat16), basis[:, cols])  # oneDNN bf16, fp32 accumulation
+    out = torch.mm(torch.from_numpy(feat).to(torch.bfloat16), basis)  # oneDNN bf16, fp32 accumulation
     return out.view(torch.int16).numpy().view(np.uint16)
 
 
@@ -319,7 +316,7 @@ def lbs_cpu(cache: SkinningCache, pose, trans, v_shaped, rest, parents, *, pose_
             feat = np.ascontiguousarray((axis_angle_to_matrix(aa).astype(np.float32) - eye).reshape(n, -1))
             feat, basis = cache.active(feat, J - 1, precision)
         off = np.ascontiguousarray(tr[s:s + n], dtype=np.float32)
-        corr = None if feat is None else _corrective_gemm(feat, basis, precision, 0, cache.n_blocks)
+        corr = None if feat is None else _corrective_gemm(feat, basis, precision)
         if kernel is not None:  # fused block-sparse skinning + corrective add (numba)
             mode = 0 if corr is None else (1 if precision == "fp32" else 2)
             kernel(A.reshape(n, J, 12), vsb, corr if mode == 1 else empty32,
