@@ -44,7 +44,7 @@ class SolverConfig:
     iterations: int = 6
     warmup_iterations: int = 2  # keypoints only, before the stance anchors are frozen
     w_keypoint: float = 1.0
-    w_stance: float = 25.0
+    w_stance: float = 40.0  # 25 -> 40 with the refinement: foot sliding back to the 25-without-refinement figure
     w_floor: float = 20.0
     w_hand: float = 8.0  # measured on the benchmark clips: 4 -> 8 halves the contact error, penetration unchanged
     w_object: float = 20.0
