@@ -163,6 +163,14 @@ class HoiVecEnv:
         self._read_ids = torch.as_tensor(read, dtype=torch.long)
         self._read_root = torch.as_tensor(m.body_rootid[read], dtype=torch.long)
         self._sdf = scene.sdf.to("cpu") if scene.sdf is not None else None
+        self._fused_read = None  # one-pass numba state read (C backend, object in the scene; read_state's default)
+        from interprior.sim.observations import fused_kernels
+
+        if fused_kernels() is not None and scene.object_body_id >= 0 and (scene.sdf is None or not scene.sdf.batched):
+            from interprior.sim._fused_state import FusedStateReader
+
+            self._fused_read = FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody, m.nsensordata,
+                                                scene.contact_adr, scene.sdf)  # float16 grid -> float32 once
         self._kernel = _maybe_compile(observation_and_goals, cfg.compile)
 
     # ------------------------------------------------------------------------------------------- spaces
@@ -186,9 +194,17 @@ class HoiVecEnv:
         return spaces.Box(-np.inf, np.inf, shape=(self.num_actions,), dtype=np.float32)
 
     # ------------------------------------------------------------------------------------------- state
-    def read_state(self) -> HoiState:
-        """The simulated world-frame state of every env as a float32 :class:`HoiState` (N,)."""
+    def read_state(self, fused: bool = True) -> HoiState:
+        """The simulated world-frame state of every env as a float32 :class:`HoiState` (N,), backed by new arrays.
+
+        ``fused``: the one-pass numba kernel (:class:`interprior.sim._fused_state.FusedStateReader`, tested equal)
+        where it applies (C backend, object in the scene, numba); else, and as the reference, the torch code below.
+        """
         sc, f = self.scene, self.backend.fields()
+        if fused and self._fused_read is not None:
+            st = self._fused_read(f)
+            if st is not None:
+                return st
         ids = self._read_ids
         # Gather the rows first: the backend's live numpy views are read-only, the gathered copy is not.
         def tt(a, idx):
