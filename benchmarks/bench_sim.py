@@ -11,9 +11,9 @@ Targets (issue 8): env >= 80 % of raw physics throughput; observation + reward <
 
 The kernel parts are timed twice in the same process, with the env's default fused numba kernels
 (:mod:`interprior.sim._fused_numba`) and with the torch reference kernels, so their ratio holds even on a loaded
-machine: state read (backend arrays -> torch + SDF lookup), x_t, goals (goal frame indices + task masks + residual
-+ masked and full tokens, i.e. ``env._observe`` minus x_t; task "random", and "full" as in Stage I), reward +
-terminations.
+machine: state read (backend arrays -> HoiState + SDF lookup; fused: :mod:`interprior.sim._fused_state`), x_t,
+goals (goal frame indices + task masks + residual + masked and full tokens, i.e. ``env._observe`` minus x_t; task
+"random", and "full" as in Stage I), reward + terminations.
 
 Usage: ``python benchmarks/bench_sim.py [--quick] [--sizes 1024]``; prints a rich table and writes
 ``benchmarks/results/sim.json``.
@@ -97,8 +97,8 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
     tq = torch.as_tensor(f["qfrc_actuator"][:, env._act_dof], dtype=torch.float32)
     qv = torch.as_tensor(f["qvel"][:, env._act_dof], dtype=torch.float32)
 
-    def kernels():
-        s = env.read_state()
+    def kernels(fused: bool = True):
+        s = env.read_state(fused)
         env._observe(s)
         env._rewards(s, tq, qv)
 
@@ -109,7 +109,7 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
     parts = {}
     for tag, kern, fused in (("", fused_kernel, True), ("_torch", torch_kernel, False)):
         env._kernel = kern
-        _, parts["kern" + tag] = timed(kernels, steps)
+        _, parts["kern" + tag] = timed(lambda f=fused: kernels(f), steps)
         _, parts["obs" + tag] = timed(lambda f=fused: observation_vector(state, f), steps)
         _, parts["goal" + tag] = timed(lambda: env._observe(state), steps)
         parts["goal" + tag] -= parts["obs" + tag]
@@ -118,7 +118,8 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
     _, parts["goal_full"] = timed(lambda: env._observe(state), steps)
     parts["goal_full"] -= parts["obs"]
     env.cfg.task = task
-    _, read_cpu = timed(env.read_state, steps)
+    _, read_cpu = timed(env.read_state, steps)  # fused numba (the default) and the torch reference, same state
+    _, read_cpu_torch = timed(lambda: env.read_state(fused=False), steps)
     _, rew_cpu = timed(lambda: env._rewards(state, tq, qv), steps)
     # raw physics: the same model, states and targets
     raw = MujocoCBackend(scene, n, nthread=1)
@@ -142,7 +143,8 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         "env_fraction_of_raw": raw_cpu / env_cpu,
         "raw_us_per_env_step": 1e6 * raw_cpu / es, "env_us_per_env_step": 1e6 * env_cpu / es,
         "obs_reward_us_per_env_step": 1e6 * parts["kern"] / es,
-        "read_state_us": 1e6 * read_cpu / es, "obs_xt_us": 1e6 * parts["obs"] / es, "goals_us": 1e6 * parts["goal"] / es,
+        "read_state_us": 1e6 * read_cpu / es, "torch_read_state_us": 1e6 * read_cpu_torch / es,
+        "obs_xt_us": 1e6 * parts["obs"] / es, "goals_us": 1e6 * parts["goal"] / es,
         "reward_us": 1e6 * rew_cpu / es,
         "torch_obs_reward_us_per_env_step": 1e6 * parts["kern_torch"] / es,
         "torch_obs_xt_us": 1e6 * parts["obs_torch"] / es, "torch_goals_us": 1e6 * parts["goal_torch"] / es,
@@ -185,14 +187,15 @@ def main() -> None:
     table = Table(title="interprior sim: env-steps/s per core and µs per env-step (1 sim thread, torch 1 thread; "
                         "kernels fused numba, 'torch' = the torch reference kernels)")
     for col in ("case", "N", "raw mj_step /s", "env /s", "env/raw", "raw µs", "read µs", "x_t µs", "goals µs",
-                "reward µs", "all kernels µs", "goals µs (full)", "torch x_t µs", "torch goals µs", "torch all µs"):
+                "reward µs", "all kernels µs", "goals µs (full)", "torch read µs", "torch x_t µs", "torch goals µs",
+                "torch all µs"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["case"], str(r["num_envs"]), f"{r['raw_env_steps_per_s_per_core']:,.0f}",
                       f"{r['env_env_steps_per_s_per_core']:,.0f}", f"{100 * r['env_fraction_of_raw']:.0f} %",
                       f"{r['raw_us_per_env_step']:.0f}", f"{r['read_state_us']:.1f}", f"{r['obs_xt_us']:.1f}",
                       f"{r['goals_us']:.1f}", f"{r['reward_us']:.1f}", f"{r['obs_reward_us_per_env_step']:.1f}",
-                      f"{r['goals_task_full_us']:.1f}",
+                      f"{r['goals_task_full_us']:.1f}", f"{r['torch_read_state_us']:.1f}",
                       f"{r['torch_obs_xt_us']:.1f}", f"{r['torch_goals_us']:.1f}",
                       f"{r['torch_obs_reward_us_per_env_step']:.1f}")
     Console(width=200).print(table)

@@ -185,10 +185,12 @@ class FusedStateReader:
             if self.cadr.shape != (self.nb,):
                 raise ValueError(f"contact_adr must have shape ({self.nb},), got {self.cadr.shape}")
             if self.cadr.size and (self.cadr.min() < 0 or self.cadr.max() >= self.nsensor):
-                raise IndexError(f"contact_adr must lie in [0, {self.nsensor}), got [{self.cadr.min()}, {self.cadr.max()}]")
+                raise IndexError(f"contact_adr must lie in [0, {self.nsensor}), "
+                                 f"got [{self.cadr.min()}, {self.cadr.max()}]")
         self.has_sdf = sdf is not None
         if sdf is None:
-            self.grid, self.org, self.spc = np.zeros((2, 2, 2), np.float32), np.zeros(3, np.float32), np.ones(3, np.float32)
+            self.grid = np.zeros((2, 2, 2), np.float32)  # unread (has_sdf False)
+            self.org, self.spc = np.zeros(3, np.float32), np.ones(3, np.float32)
         else:
             if sdf.batched:
                 raise ValueError("FusedStateReader takes one object's (unbatched) SDF grid")
