@@ -68,7 +68,7 @@ class SolverConfig:
     refine_rounds: int = 4  # sparse object refinement rounds (interprior.retarget.refine), 0 = off
     refine_iterations: int = 4  # Gauss-Newton iterations per round, only on frames still inside the object
     refine_below: float = -0.001  # m: frames whose least sample clearance is below this are refined
-    refine_pad: int = 2  # free frames on each side of a refined frame
+    refine_pad: int = 1  # free frames on each side of a refined frame (2: 9 % slower, same penetration)
     refine_reseed: bool = True  # restart refined frames from the interpolation of their clean neighbours
     refine_object_step: float = 0.02  # m: the step guard (object_step) during the refinement only
     refine_relax_after: int = 2  # from this round on, frames still inside drop their hand-contact target
