@@ -28,7 +28,6 @@ from interprior.sim.state import HoiState
 _F0 = np.float32(0.0)
 _F1 = np.float32(1.0)
 _F2 = np.float32(2.0)
-_HALF = np.float32(0.5)
 _EPS_G2 = np.float32(1e-24)  # query_sdf's clamp of |grad|^2
 _NAN = np.float32(np.nan)
 
@@ -53,10 +52,9 @@ def _rotate(w, x, y, z, vx, vy, vz):  # pragma: no cover - compiled
 
 @numba.njit(inline="always")
 def _lerp(a, b, w):  # pragma: no cover - compiled
-    """``torch.lerp`` (its two-sided formula: exact at both ends)."""
-    if abs(w) < _HALF:
-        return a + w * (b - a)
-    return b - (b - a) * (_F1 - w)
+    """``torch.lerp`` for w in [0, 1], one-sided: within ~1 ulp of torch's two-sided formula (``w < 0.5 ? a + w (b - a)
+    : b - (b - a)(1 - w)``), whose data-dependent branch made the whole lookup ~25 % slower (measured)."""
+    return a + w * (b - a)
 
 
 @numba.njit(inline="always")
