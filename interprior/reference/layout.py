@@ -22,10 +22,11 @@ DEFAULT_COMPRESSION = "none"
 """Chosen by ``benchmarks/bench_reference.py`` (docs/format.md, "Storage"): uncompressed chunks were the fastest
 on every target (write, load, windows) and need no HDF5 plugin; lossless compression of float32 motion gains
 only 1.1-1.26x on real data.  ``"blosc-lz4"`` (hdf5plugin) is the option for archives."""
-CREATE_KWARGS: dict = {"libver": ("v110", "latest")}
-"""``h5py.File(path, "w", **CREATE_KWARGS)`` for every new reference file: HDF5 1.10 object headers and chunk
-indexes (fixed-array index instead of a B-tree per chunked dataset), readable by any HDF5 >= 1.10 (every h5py
-wheel since 2.8, 2018).  Measured by ``benchmarks/bench_reference.py`` (docs/format.md, "Storage")."""
+CREATE_KWARGS: dict = {}
+"""``h5py.File(path, "w", **CREATE_KWARGS)`` for every new reference file.  Empty: HDF5's default (earliest)
+object formats, readable by any HDF5 >= 1.8.  ``libver=("v110", "latest")`` (fixed-array chunk indexes, v2 object
+headers) was measured on an idle core and gave nothing (write 171 vs 172 MB/s, load 0.38 vs 0.36 GB/s on 400
+sequences), so the wider compatibility wins."""
 HIDDEN_PREFIX = "__"
 """Names starting with this are internal (in-progress in-place updates); readers and the validator skip them."""
 
