@@ -10,7 +10,7 @@ the number of environments actually run and returns the **resolved** config that
   ``num_envs * horizon`` shrinks; the run keeps those 8 gradient steps per epoch (``min_minibatches``) as long as
   a minibatch keeps ``min_minibatch_size`` = 256 samples, so the number of minibatches is
   ``max(ceil(batch / 16384), min(8, batch // 256), 1)`` and the minibatch ``batch // that``.  (Shrinking to one
-  minibatch instead left a 64-env run with 2 gradient steps per iteration and no measurable learning in 12 min.)
+  minibatch instead left a 64-env run with 2 gradient steps per iteration.)
   Every other Table B value (gamma, lambda, lr, loss weights, horizon, episode length) is kept.
 
 Overrides come from a JSON file (``--config FILE``, nested dicts mirroring the dataclasses) or
