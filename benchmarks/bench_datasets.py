@@ -53,7 +53,7 @@ def _breakdown(T: int) -> list[dict]:
 
     from interprior.body_models import skeleton as SK
     from interprior.geometry import rotations as R
-    from interprior.reference.schema import _continuous
+    from interprior.reference.schema import _continuous, unit_continuous
 
     gt = procedural(T, "smplh", 10, seed=1)
     rest = SK.mean_shape_rest_joints("smplh")
@@ -65,9 +65,11 @@ def _breakdown(T: int) -> list[dict]:
         "params: axis change about J0 (body_models)": lambda: body.transform_params(gt.pose, gt.trans, rest[0],
                                                                                     RX_PLUS_90, np.zeros(3)),
         "FK + 52-body map (body_models)": lambda: body.humanoid_bodies("smplh", pw, tw, rest, body_model=bm),
-        "quat normalize + sign continuity": lambda: _continuous(R.quat_normalize(q32)),
+        "quat normalize + sign continuity (compiled)": lambda: unit_continuous(q32),
+        "quat normalize + sign continuity (numpy)": lambda: _continuous(R.quat_normalize(q32)),
         "angular velocity (rotations)": lambda: R.angular_velocity(q32, 30.0),
-        "153 hinge angles": lambda: assemble.hinge_angles(hb.body_quat),
+        "153 hinge angles from SMPL axis-angles (compiled)": lambda: assemble.hinge_angles_from_smpl(pw, "smplh"),
+        "153 hinge angles from body rotations (.pt path)": lambda: assemble.hinge_angles(hb.body_quat),
     }
     out = []
     for name, fn in stages.items():
