@@ -205,3 +205,76 @@ def test_bad_tables_and_shapes_raise(g1_env):
     with pytest.raises(ValueError, match="sensordata"):
         reader({**f, "sensordata": f["sensordata"][:, :3]})
     assert_states_close(reader(f), FusedStateReader(*args, sc.contact_adr, sc.sdf.to("cpu"))(f), atol=0, rtol=0)
+
+
+# ------------------------------------------------------------------------ tracking errors (rewards.py)
+def random_pair(n: int, b: int, seed: int) -> tuple[HoiState, HoiState]:
+    from tests.test_sim_fused import random_state
+
+    g = torch.Generator().manual_seed(seed)
+    return random_state((n,), b, g), random_state((n,), b, g)
+
+
+@pytest.mark.parametrize("b", [52, 39])
+def test_fused_tracking_errors_equal_torch(b):
+    from interprior.sim import rewards as RW
+
+    sim, ref = random_pair(33, b, seed=b)
+    ref.body_quat[:3] = -sim.body_quat[:3]  # q and -q: the same rotation (angle 0)
+    ref.obj_quat[3] = sim.obj_quat[3]
+    fused, torch_ = RW.tracking_errors(sim, ref), RW.tracking_errors(sim, ref, fused=False)
+    assert fused.keys() == torch_.keys()
+    for k in torch_:
+        assert fused[k].shape == (33,) and fused[k].dtype == torch.float32, k
+        torch.testing.assert_close(fused[k], torch_[k], atol=1e-5, rtol=1e-5, msg=lambda m, k=k: f"{k}: {m}")
+    assert fused["body_rot"][:3].abs().max() < 1e-10 and fused["obj_rot"][3] < 1e-10
+    # hand-computed: every body turned by 0.5 rad about a random axis and moved 0.1 m -> 0.25 rad^2, 0.01 m^2
+    axis = torch.nn.functional.normalize(torch.randn(33, b, 3, generator=torch.Generator().manual_seed(0)), dim=-1)
+    ref2 = sim.clone()
+    ref2.body_quat = R.quat_mul(sim.body_quat, R.axis_angle_to_quat(0.5 * axis))
+    ref2.body_pos = sim.body_pos + 0.1 * axis
+    e = RW.tracking_errors(sim, ref2)
+    torch.testing.assert_close(e["body_rot"], torch.full((33,), 0.25), atol=2e-6, rtol=0)
+    torch.testing.assert_close(e["body_pos"], torch.full((33,), 0.01), atol=1e-7, rtol=0)
+    torch.testing.assert_close(e["key_body_pos"], torch.full((33,), 0.1), atol=1e-6, rtol=0)
+    assert e["obj_pos"].abs().max() == 0 and e["interaction"].abs().max() == 0
+
+
+def test_fused_tracking_errors_fallbacks_and_shapes(monkeypatch):
+    from interprior.sim import rewards as RW
+
+    sim, ref = random_pair(4, 39, seed=7)
+    want = RW.tracking_errors(sim, ref, fused=False)
+    assert RW.tracking_errors(sim.to(torch.float64), ref.to(torch.float64))["body_rot"].dtype == torch.float64
+    monkeypatch.setattr(O, "_FUSED", False)
+    torch.testing.assert_close(RW.tracking_errors(sim, ref)["body_rot"], want["body_rot"])
+    monkeypatch.undo()
+    sim.body_pos.requires_grad_(True)
+    assert RW.tracking_errors(sim, ref)["body_pos"].requires_grad  # autograd takes the torch path
+    # states of different leading shapes (broadcasting a single reference) take the torch code too
+    sim = sim.map(torch.Tensor.detach)
+    one = ref.index(slice(0, 1))
+    torch.testing.assert_close(RW.tracking_errors(sim, one)["body_rot"],
+                               RW.tracking_errors(sim, one.map(lambda t: t.expand(4, *t.shape[1:])))["body_rot"])
+
+
+def test_env_rewards_with_fused_tracking_equal_torch(g1_env, monkeypatch):
+    """The env's reward terms (expert reward) with the fused tracking errors equal the torch path's."""
+    from interprior.sim import rewards as RW
+
+    env = g1_env
+    env.reset(seed=5)
+    env.step(torch.zeros(env.num_envs, env.num_actions))
+    st = env.read_state()
+    f = env.backend.fields()
+    tq = torch.as_tensor(f["qfrc_actuator"][:, env._act_dof], dtype=torch.float32)
+    qv = torch.as_tensor(f["qvel"][:, env._act_dof], dtype=torch.float32)
+    missing = env.missing.clone()
+    rew_f, _, parts_f = env._rewards(st, tq, qv)
+    env.missing = missing
+    orig = RW.tracking_errors
+    monkeypatch.setattr(RW, "tracking_errors", lambda s, r: orig(s, r, fused=False))
+    rew_t, _, parts_t = env._rewards(st, tq, qv)
+    torch.testing.assert_close(rew_f, rew_t, atol=1e-5, rtol=1e-5)
+    for k in parts_t:
+        torch.testing.assert_close(parts_f[k], parts_t[k], atol=1e-5, rtol=1e-5)

@@ -247,3 +247,60 @@ def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                 _put3(mr, o_obj + 6, l0, l1, l2, m)
                 _put3(mr, o_obj + 9, a0, a1, a2, m)
                 mr[o_mo], mr[o_off] = m, off
+
+
+# ------------------------------------------------------------------------------------ tracking errors
+#: Rows of :func:`tracking_kernel`'s output, the keys of :func:`interprior.sim.rewards.tracking_errors`.
+TRACK_KEYS = ("body_pos", "key_body_pos", "body_rot", "body_lin_vel", "body_ang_vel", "obj_pos", "obj_rot",
+              "interaction")
+_TRACK_SIG = f"void({_STATE}, {_STATE}, float32[:, ::1])"
+
+
+@numba.njit(inline="always")
+def _angle_between(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
+    """``rotations.quat_angle_between(a, b)`` = angle of ``conj(a) * b``: ``2 atan2(|v|, |w|)`` in [0, pi]."""
+    ax, ay, az = -ax, -ay, -az
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    vn = math.sqrt(x * x + y * y + z * z)
+    w = abs(w)
+    if vn == _F0 and w == _F0:  # atan2(0, 0) = 0, as torch
+        return _F0
+    return _F2 * _atan2_pos(vn, w)
+
+
+@numba.njit(_TRACK_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
+def tracking_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
+                    rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc, out):  # pragma: no cover - compiled
+    """Tracking errors of N simulated states against N reference states (both world frame, :class:`HoiState`
+    field order, float32 any strides, (N, ...)) into ``out`` (8, N) float32, rows :data:`TRACK_KEYS`:
+    mean over bodies of the squared body distance (m^2), of the distance (m), of the squared geodesic angle
+    (rad^2), of the squared linear / angular velocity error (m^2/s^2, rad^2/s^2); the object's squared position
+    error (m^2) and squared angle (rad^2); the mean squared body->object vector error (m^2).
+    Equal to :func:`interprior.sim.rewards.tracking_errors`' torch code (means = sum / B)."""
+    n_env, nb = bp.shape[0], bp.shape[1]
+    fb = np.float32(nb)
+    for n in range(n_env):
+        sp, sk, sr, sl, sa, si = _F0, _F0, _F0, _F0, _F0, _F0
+        for b in range(nb):
+            x, y, z = bp[n, b, 0] - rbp[n, b, 0], bp[n, b, 1] - rbp[n, b, 1], bp[n, b, 2] - rbp[n, b, 2]
+            dp = math.sqrt(x * x + y * y + z * z)
+            sp += dp * dp
+            sk += dp
+            r = _angle_between(bq[n, b, 0], bq[n, b, 1], bq[n, b, 2], bq[n, b, 3],
+                               rbq[n, b, 0], rbq[n, b, 1], rbq[n, b, 2], rbq[n, b, 3])
+            sr += r * r
+            x, y, z = bl[n, b, 0] - rbl[n, b, 0], bl[n, b, 1] - rbl[n, b, 1], bl[n, b, 2] - rbl[n, b, 2]
+            sl += x * x + y * y + z * z
+            x, y, z = ba[n, b, 0] - rba[n, b, 0], ba[n, b, 1] - rba[n, b, 1], ba[n, b, 2] - rba[n, b, 2]
+            sa += x * x + y * y + z * z
+            x, y, z = bv[n, b, 0] - rbv[n, b, 0], bv[n, b, 1] - rbv[n, b, 1], bv[n, b, 2] - rbv[n, b, 2]
+            si += x * x + y * y + z * z
+        out[0, n], out[1, n], out[2, n] = sp / fb, sk / fb, sr / fb
+        out[3, n], out[4, n], out[7, n] = sl / fb, sa / fb, si / fb
+        x, y, z = op[n, 0] - rop[n, 0], op[n, 1] - rop[n, 1], op[n, 2] - rop[n, 2]
+        out[5, n] = x * x + y * y + z * z
+        r = _angle_between(oq[n, 0], oq[n, 1], oq[n, 2], oq[n, 3], roq[n, 0], roq[n, 1], roq[n, 2], roq[n, 3])
+        out[6, n] = r * r

@@ -37,13 +37,19 @@ class TrackingWeights:
     energy: float = 2e-5  # 1/W, summed |tau * qdot|
 
 
-def tracking_errors(sim: HoiState, ref: HoiState) -> dict[str, torch.Tensor]:
+def tracking_errors(sim: HoiState, ref: HoiState, fused: bool = True) -> dict[str, torch.Tensor]:
     """Per-env tracking errors between simulated and reference states (leading dim N), world frame.
 
     Returns (N,) tensors: body_pos (mean over bodies of squared distance, m^2), body_rot (mean squared
     geodesic angle, rad^2), body_lin_vel (m^2/s^2), body_ang_vel (rad^2/s^2), obj_pos (m^2), obj_rot (rad^2),
     interaction (mean squared body->object vector difference, m^2) and key_body_pos (mean distance, m).
+    ``fused``: one numba pass (:func:`interprior.sim._fused_numba.tracking_kernel`) where it applies (float32 CPU
+    tensors without grad, one leading dim, numba); else, and as the reference, the torch code below (tested equal).
     """
+    if fused and sim.obj_pos.ndim == 2:
+        out = _fused_tracking_errors(sim, ref)
+        if out is not None:
+            return out
     dp = vec_norm(sim.body_pos - ref.body_pos)
     return {
         "body_pos": (dp**2).mean(-1),
@@ -55,6 +61,19 @@ def tracking_errors(sim: HoiState, ref: HoiState) -> dict[str, torch.Tensor]:
         "obj_rot": R.quat_angle_between(sim.obj_quat, ref.obj_quat) ** 2,
         "interaction": ((sim.body_obj_vec - ref.body_obj_vec) ** 2).sum(-1).mean(-1),
     }
+
+
+def _fused_tracking_errors(sim: HoiState, ref: HoiState) -> dict[str, torch.Tensor] | None:
+    from interprior.sim.observations import fused_kernels, state_arrays
+
+    k = fused_kernels()
+    sa = state_arrays(sim) if k is not None else None
+    ra = state_arrays(ref) if sa is not None else None
+    if ra is None or ra[0].shape != sa[0].shape:  # broadcasting (or mismatched) states: the torch code
+        return None
+    out = torch.empty(len(k.TRACK_KEYS), sa[0].shape[0], dtype=torch.float32)
+    k.tracking_kernel(*sa, *ra, out.numpy())
+    return dict(zip(k.TRACK_KEYS, out, strict=True))
 
 
 def contact_errors(sim_contact: torch.Tensor, ref_labels: torch.Tensor, hand_mask: torch.Tensor) -> dict[str, torch.Tensor]:
