@@ -259,7 +259,7 @@ def test_fused_tracking_errors_fallbacks_and_shapes(monkeypatch):
 
 
 def test_env_rewards_with_fused_tracking_equal_torch(g1_env, monkeypatch):
-    """The env's reward terms (expert reward) with the fused tracking errors equal the torch path's."""
+    """The env's reward terms (expert reward) and terminations with the fused kernels equal the torch path's."""
     from interprior.sim import rewards as RW
 
     env = g1_env
@@ -270,11 +270,51 @@ def test_env_rewards_with_fused_tracking_equal_torch(g1_env, monkeypatch):
     tq = torch.as_tensor(f["qfrc_actuator"][:, env._act_dof], dtype=torch.float32)
     qv = torch.as_tensor(f["qvel"][:, env._act_dof], dtype=torch.float32)
     missing = env.missing.clone()
-    rew_f, _, parts_f = env._rewards(st, tq, qv)
+    rew_f, term_f, parts_f = env._rewards(st, tq, qv)
     env.missing = missing
-    orig = RW.tracking_errors
+    import interprior.sim.env as E
+
+    orig, orig_term = RW.tracking_errors, E.compute_terminations
     monkeypatch.setattr(RW, "tracking_errors", lambda s, r: orig(s, r, fused=False))
-    rew_t, _, parts_t = env._rewards(st, tq, qv)
+    monkeypatch.setattr(E, "compute_terminations", lambda *a: orig_term(*a, fused=False))
+    rew_t, term_t, parts_t = env._rewards(st, tq, qv)
     torch.testing.assert_close(rew_f, rew_t, atol=1e-5, rtol=1e-5)
+    assert all(torch.equal(term_f[k], term_t[k]) for k in term_t)
     for k in parts_t:
         torch.testing.assert_close(parts_f[k], parts_t[k], atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("b", [52, 39])
+def test_fused_termination_distances_equal_torch(b):
+    from interprior.sim import terminations as T
+    from interprior.sim.state import vec_norm
+
+    sim, ref = random_pair(40, b, seed=b + 1)
+    ref.body_pos = sim.body_pos + 0.3 * torch.randn(sim.body_pos.shape, generator=torch.Generator().manual_seed(2))
+    ref.obj_pos = sim.obj_pos + 0.5 * torch.randn(sim.obj_pos.shape, generator=torch.Generator().manual_seed(3))
+    key = torch.rand(b, generator=torch.Generator().manual_seed(4)) < 0.4
+    fe = T._fused_errors(sim, ref, key)
+    kb = key.float()
+    want = [(vec_norm(sim.body_pos - ref.body_pos) * kb).sum(-1) / kb.sum(), vec_norm(sim.obj_pos - ref.obj_pos),
+            vec_norm(sim.body_obj_vec).mean(-1), vec_norm(ref.body_obj_vec).mean(-1)]
+    for got, w in zip(fe, want, strict=True):
+        torch.testing.assert_close(got, w, atol=1e-5, rtol=1e-5)
+    # the flags and the counter through compute_terminations, with thresholds that split the batch
+    g = torch.Generator().manual_seed(5)
+    labels = torch.randint(-1, 2, (40, b), generator=g).float()
+    hands = torch.zeros(2, b, dtype=torch.bool)
+    hands[0, :4], hands[1, 4:8] = True, True
+    counter = torch.randint(0, 12, (40,), generator=g)
+    split = lambda x: float(x.sort().values[19:21].mean())  # noqa: E731 - between two values: no ulp ties
+    cfg = T.TerminationConfig(fall_height=split(sim.body_pos[:, 0, 2]), max_body_error=split(want[0]),
+                              max_object_error=split(want[1]), max_interaction_ratio=split(want[2] / want[3]))
+    out_f, cnt_f = T.compute_terminations(sim, ref, labels, hands, key, counter, cfg)
+    out_t, cnt_t = T.compute_terminations(sim, ref, labels, hands, key, counter, cfg, fused=False)
+    assert torch.equal(cnt_f, cnt_t)
+    for k in out_t:
+        assert torch.equal(out_f[k], out_t[k]), k
+    assert all(0 < int(out_t[k].sum()) < 40 for k in ("fall", "body", "object", "interaction"))
+    # all keys off: no division by zero (the torch code clamps the count to 1)
+    none = torch.zeros(b, dtype=torch.bool)
+    assert torch.equal(T._fused_errors(sim, ref, none)[0], torch.zeros(40))
+    assert T._fused_errors(sim, ref, key[:-1]) is None  # a mask of another embodiment: the torch code decides

@@ -304,3 +304,34 @@ def tracking_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
         out[5, n] = x * x + y * y + z * z
         r = _angle_between(oq[n, 0], oq[n, 1], oq[n, 2], oq[n, 3], roq[n, 0], roq[n, 1], roq[n, 2], roq[n, 3])
         out[6, n] = r * r
+
+
+# ------------------------------------------------------------------------------------ termination errors
+_TERM_SIG = f"void({_STATE}, {_STATE}, float32[::1], float32[:, ::1])"
+
+
+@numba.njit(_TERM_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
+def termination_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
+                       rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc, key, out):  # pragma: no cover - compiled
+    """The distances :func:`interprior.sim.terminations.compute_terminations` thresholds, into ``out`` (4, N):
+    key-body mean position error (m; ``key`` (B,) float32 0/1 weights, divided by max(sum key, 1)), object position
+    error (m), mean |body->object vector| of the simulated and of the reference state (m, unclamped).
+    States as :func:`tracking_kernel`."""
+    n_env, nb = bp.shape[0], bp.shape[1]
+    fb = np.float32(nb)
+    kn = _F0
+    for b in range(nb):
+        kn += key[b]
+    kn = max(kn, _F1)
+    for n in range(n_env):
+        se, ds, dr = _F0, _F0, _F0
+        for b in range(nb):
+            x, y, z = bp[n, b, 0] - rbp[n, b, 0], bp[n, b, 1] - rbp[n, b, 1], bp[n, b, 2] - rbp[n, b, 2]
+            se += math.sqrt(x * x + y * y + z * z) * key[b]
+            x, y, z = bv[n, b, 0], bv[n, b, 1], bv[n, b, 2]
+            ds += math.sqrt(x * x + y * y + z * z)
+            x, y, z = rbv[n, b, 0], rbv[n, b, 1], rbv[n, b, 2]
+            dr += math.sqrt(x * x + y * y + z * z)
+        x, y, z = op[n, 0] - rop[n, 0], op[n, 1] - rop[n, 1], op[n, 2] - rop[n, 2]
+        out[0, n], out[1, n] = se / kn, math.sqrt(x * x + y * y + z * z)
+        out[2, n], out[3, n] = ds / fb, dr / fb

@@ -38,25 +38,47 @@ def missing_hand_contact(sim_contact: torch.Tensor, ref_contact_labels: torch.Te
     return (want & ~have).any(-1)
 
 
+def _fused_errors(sim: HoiState, ref: HoiState, key_body_mask: torch.Tensor) -> torch.Tensor | None:
+    """(4, N) key-body error, object error, mean |D_sim|, mean |D_ref| from one numba pass
+    (:func:`interprior.sim._fused_numba.termination_kernel`), or None where it does not apply."""
+    from interprior.sim.observations import fused_kernels, state_arrays
+
+    k = fused_kernels() if sim.obj_pos.ndim == 2 else None
+    sa = state_arrays(sim) if k is not None else None
+    ra = state_arrays(ref) if sa is not None else None
+    if ra is None or ra[0].shape != sa[0].shape or key_body_mask.shape != (sa[0].shape[1],):
+        return None
+    out = torch.empty(4, sa[0].shape[0], dtype=torch.float32)
+    k.termination_kernel(*sa, *ra, key_body_mask.to(torch.float32).contiguous().numpy(), out.numpy())
+    return out
+
+
 def compute_terminations(sim: HoiState, ref: HoiState, ref_contact_labels: torch.Tensor, hand_mask: torch.Tensor,
                          key_body_mask: torch.Tensor, missing_counter: torch.Tensor,
-                         cfg: TerminationConfig = TerminationConfig()) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+                         cfg: TerminationConfig = TerminationConfig(),
+                         fused: bool = True) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
     """Evaluate every criterion for a batch.
 
     Args:
       sim, ref: world-frame states (N,). ref_contact_labels: (N, B) in {-1, 0, 1}. hand_mask: (H, B) bool, the
       bodies of each hand (see :func:`missing_hand_contact`; (B,) = one hand). key_body_mask: (B,) bool.
       missing_counter: (N,) int, consecutive frames with a reference hand contact missing in simulation.
+      fused: the distances from one numba pass where it applies (float32 CPU, no grad, one leading dim, numba);
+      else, and as the reference, the torch code below (tested equal).
     Returns:
       (dict of (N,) bool: fall, body, object, interaction, hand_contact and ``any`` over the enabled ones;
        the updated missing_counter (N,) int).
     """
-    kb = key_body_mask.to(sim.body_pos.dtype)
-    body_err = (vec_norm(sim.body_pos - ref.body_pos) * kb).sum(-1) / kb.sum().clamp_min(1.0)
-    obj_err = vec_norm(sim.obj_pos - ref.obj_pos)
+    fe = _fused_errors(sim, ref, key_body_mask) if fused else None
+    if fe is not None:
+        body_err, obj_err, d_sim, d_ref = fe[0], fe[1], fe[2], fe[3].clamp_min(1e-3)
+    else:
+        kb = key_body_mask.to(sim.body_pos.dtype)
+        body_err = (vec_norm(sim.body_pos - ref.body_pos) * kb).sum(-1) / kb.sum().clamp_min(1.0)
+        obj_err = vec_norm(sim.obj_pos - ref.obj_pos)
+        d_sim = vec_norm(sim.body_obj_vec).mean(-1)
+        d_ref = vec_norm(ref.body_obj_vec).mean(-1).clamp_min(1e-3)
     ref_in_contact = (ref_contact_labels > 0).any(-1)
-    d_sim = vec_norm(sim.body_obj_vec).mean(-1)
-    d_ref = vec_norm(ref.body_obj_vec).mean(-1).clamp_min(1e-3)
     missing = missing_hand_contact(sim.contact, ref_contact_labels, hand_mask)
     counter = torch.where(missing, missing_counter + 1, torch.zeros_like(missing_counter))
     out = {
