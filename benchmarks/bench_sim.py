@@ -13,7 +13,7 @@ The kernel parts are timed twice in the same process, with the env's default fus
 (:mod:`interprior.sim._fused_numba`) and with the torch reference kernels, so their ratio holds even on a loaded
 machine: state read (backend arrays -> HoiState + SDF lookup; fused: :mod:`interprior.sim._fused_state`), x_t,
 goals (goal frame indices + task masks + residual + masked and full tokens, i.e. ``env._observe`` minus x_t; task
-"random", and "full" as in Stage I), reward + terminations.
+"random", and "full" as in Stage I), reward + terminations (fused: the tracking and termination distances).
 
 Usage: ``python benchmarks/bench_sim.py [--quick] [--sizes 1024]``; prints a rich table and writes
 ``benchmarks/results/sim.json``.
@@ -22,6 +22,7 @@ Usage: ``python benchmarks/bench_sim.py [--quick] [--sizes 1024]``; prints a ric
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import os
@@ -64,6 +65,22 @@ def g1_case():
 
 
 REPEATS = 3
+
+
+@contextlib.contextmanager
+def torch_reward_kernels():
+    """Within: the env's reward + terminations run their torch reference code (``rewards.tracking_errors`` and
+    ``terminations.compute_terminations`` with ``fused=False``) instead of the fused numba distances."""
+    import interprior.sim.env as env_mod
+    from interprior.sim import rewards as RW
+
+    te, ct = RW.tracking_errors, env_mod.compute_terminations
+    RW.tracking_errors = functools.partial(te, fused=False)
+    env_mod.compute_terminations = functools.partial(ct, fused=False)
+    try:
+        yield
+    finally:
+        RW.tracking_errors, env_mod.compute_terminations = te, ct
 
 
 def timed(fn, steps: int) -> tuple[float, float]:
@@ -109,7 +126,8 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
     parts = {}
     for tag, kern, fused in (("", fused_kernel, True), ("_torch", torch_kernel, False)):
         env._kernel = kern
-        _, parts["kern" + tag] = timed(lambda f=fused: kernels(f), steps)
+        with contextlib.nullcontext() if fused else torch_reward_kernels():
+            _, parts["kern" + tag] = timed(lambda f=fused: kernels(f), steps)
         _, parts["obs" + tag] = timed(lambda f=fused: observation_vector(state, f), steps)
         _, parts["goal" + tag] = timed(lambda: env._observe(state), steps)
         parts["goal" + tag] -= parts["obs" + tag]
@@ -121,6 +139,8 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
     _, read_cpu = timed(env.read_state, steps)  # fused numba (the default) and the torch reference, same state
     _, read_cpu_torch = timed(lambda: env.read_state(fused=False), steps)
     _, rew_cpu = timed(lambda: env._rewards(state, tq, qv), steps)
+    with torch_reward_kernels():
+        _, rew_cpu_torch = timed(lambda: env._rewards(state, tq, qv), steps)
     # raw physics: the same model, states and targets
     raw = MujocoCBackend(scene, n, nthread=1)
     starts = lib.global_index(*lib.sample_starts(n, torch.Generator().manual_seed(0))).numpy()
@@ -145,7 +165,7 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         "obs_reward_us_per_env_step": 1e6 * parts["kern"] / es,
         "read_state_us": 1e6 * read_cpu / es, "torch_read_state_us": 1e6 * read_cpu_torch / es,
         "obs_xt_us": 1e6 * parts["obs"] / es, "goals_us": 1e6 * parts["goal"] / es,
-        "reward_us": 1e6 * rew_cpu / es,
+        "reward_us": 1e6 * rew_cpu / es, "torch_reward_us": 1e6 * rew_cpu_torch / es,
         "torch_obs_reward_us_per_env_step": 1e6 * parts["kern_torch"] / es,
         "torch_obs_xt_us": 1e6 * parts["obs_torch"] / es, "torch_goals_us": 1e6 * parts["goal_torch"] / es,
         "goals_task_full_us": 1e6 * parts["goal_full"] / es, "task": env.cfg.task,
@@ -188,7 +208,7 @@ def main() -> None:
                         "kernels fused numba, 'torch' = the torch reference kernels)")
     for col in ("case", "N", "raw mj_step /s", "env /s", "env/raw", "raw µs", "read µs", "x_t µs", "goals µs",
                 "reward µs", "all kernels µs", "goals µs (full)", "torch read µs", "torch x_t µs", "torch goals µs",
-                "torch all µs"):
+                "torch reward µs", "torch all µs"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["case"], str(r["num_envs"]), f"{r['raw_env_steps_per_s_per_core']:,.0f}",
@@ -196,7 +216,7 @@ def main() -> None:
                       f"{r['raw_us_per_env_step']:.0f}", f"{r['read_state_us']:.1f}", f"{r['obs_xt_us']:.1f}",
                       f"{r['goals_us']:.1f}", f"{r['reward_us']:.1f}", f"{r['obs_reward_us_per_env_step']:.1f}",
                       f"{r['goals_task_full_us']:.1f}", f"{r['torch_read_state_us']:.1f}",
-                      f"{r['torch_obs_xt_us']:.1f}", f"{r['torch_goals_us']:.1f}",
+                      f"{r['torch_obs_xt_us']:.1f}", f"{r['torch_goals_us']:.1f}", f"{r['torch_reward_us']:.1f}",
                       f"{r['torch_obs_reward_us_per_env_step']:.1f}")
     Console(width=200).print(table)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
