@@ -167,10 +167,13 @@ class HoiVecEnv:
         from interprior.sim.observations import fused_kernels
 
         if fused_kernels() is not None and scene.object_body_id >= 0 and (scene.sdf is None or not scene.sdf.batched):
-            from interprior.sim._fused_state import FusedStateReader
-
-            self._fused_read = FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody, m.nsensordata,
-                                                scene.contact_adr, scene.sdf)  # float16 grid -> float32 once
+            try:
+                from interprior.sim._fused_state import FusedStateReader
+            except Exception as exc:  # pragma: no cover - e.g. no writable numba cache location
+                warnings.warn(f"fused state read unavailable ({exc}); using the torch path", stacklevel=2)
+            else:
+                self._fused_read = FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody,
+                                                    m.nsensordata, scene.contact_adr, scene.sdf)  # f16 grid -> f32 once
         self._kernel = _maybe_compile(observation_and_goals, cfg.compile)
 
     # ------------------------------------------------------------------------------------------- spaces
