@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from numba import types as nt
 
+from interprior.sim._fused_numba import _rotate
 from interprior.sim.state import HoiState
 
 _F0 = np.float32(0.0)
@@ -39,15 +40,6 @@ _SIG = nt.void(_RO(3), _RO(3), _RO(3), _RO(3), _RO(2), nt.int64[::1], nt.int64[:
                nt.float32[:, :, ::1], nt.float32[:, :, ::1], nt.float32[:, :, ::1], nt.float32[:, :, ::1],
                nt.float32[:, ::1], nt.float32[:, ::1], nt.float32[:, ::1], nt.float32[:, ::1],
                nt.float32[:, :, ::1], nt.float32[:, ::1], nt.float32[:, ::1])
-
-
-@numba.njit(inline="always")
-def _rotate(w, x, y, z, vx, vy, vz):  # pragma: no cover - compiled
-    """``rotations.quat_rotate``: v + w t + u x t with t = 2 u x v (u = (x, y, z))."""
-    tx = _F2 * (y * vz - z * vy)
-    ty = _F2 * (z * vx - x * vz)
-    tz = _F2 * (x * vy - y * vx)
-    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
 
 
 @numba.njit(inline="always")
