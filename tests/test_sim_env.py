@@ -276,3 +276,35 @@ def test_mesh_object_scene_matches_box():
     d_mesh, _ = query_sdf(scenes["mesh"].sdf, pts)
     d_box, _ = query_sdf(scenes["box"].sdf, pts)
     torch.testing.assert_close(d_mesh, d_box, atol=0.01, rtol=0)
+
+
+@pytest.mark.parametrize("task", ["random", "full"])
+def test_observations_after_a_partial_auto_reset_equal_a_full_pass(g1_scene, task):
+    """After a step in which some envs finish and are reset, only their rows are recomputed; the returned
+    observation must equal a full recomputation from the post-reset state."""
+    seq = g1_reference(g1_scene, 24)
+    lib = MotionLibrary.from_sequences([seq], g1_scene, "hinge")
+    amap = action_map_for(g1_scene, "joint", offset=lib.qpos[0, g1_scene.actuator_qpos_adr])
+    env = HoiVecEnv(g1_scene, lib, EnvConfig(num_envs=12, nthread=1, task=task, seed=2), amap)
+    env.reset(seed=5)
+    env.t[:2] = 22  # two envs sit one frame before the clip's end: they are truncated and reset next step
+    calls = {"full": 0}
+    observe = env._observe
+
+    def counted(state):
+        calls["full"] += 1
+        return observe(state)
+
+    env._observe = counted
+    partial = 0
+    for _ in range(6):
+        calls["full"] = 0
+        obs, rew, term, trunc, info = env.step(torch.zeros(12, 29))
+        n_reset = len(info.get("final_ids", []))
+        if 0 < 4 * n_reset < 12:
+            partial += 1
+            assert calls["full"] == 1  # the reset rows were recomputed alone
+            full = observe(env.read_state())
+            for k in ("obs", "goal", "goal_full"):
+                torch.testing.assert_close(obs[k], full[k], atol=1e-6, rtol=0)
+    assert partial >= 1

@@ -260,6 +260,23 @@ class HoiVecEnv:
         self._goal_labels = self.lib.labels[index]
         return obs
 
+    def _observe_reset(self, state: HoiState, obs: dict[str, torch.Tensor], ids: torch.Tensor) -> dict:
+        """``obs`` with the rows of the just-reset envs ``ids`` recomputed from ``state``, in place (the other rows
+        are already this step's).  A second full pass per step cost as much as the first one whenever any env
+        reset; with most envs resetting, one full pass is cheaper than the gather.  The goal encodings and labels
+        of the reset rows are not needed until the next step recomputes them."""
+        if 4 * len(ids) >= self.num_envs:
+            return self._observe(state)
+        offsets = G.goal_offsets(self.L[ids], self.cfg.short_offsets)
+        index = self.lib.global_index(self.seq[ids][:, None].expand_as(offsets), self.t[ids][:, None] + offsets)
+        sub, _ = self._kernel(state.index(ids), self.lib.state, self.masks.human[ids], self.masks.interaction[ids],
+                              self.masks.object[ids], offsets, self.cfg.task, goal_index=index)
+        for k, v in sub.items():
+            if k == "goal" and obs["goal"] is obs["goal_full"]:
+                continue  # one tensor (task full): written once
+            obs[k][ids] = v
+        return obs
+
     def reset(self, seed: int | None = None):
         if seed is not None:
             self.gen.manual_seed(seed)
@@ -341,6 +358,6 @@ class HoiVecEnv:
             info["final_ids"] = ids
             self._reset_ids(ids)
             state = self.read_state()
-            self._obs = self._observe(state)
+            self._obs = self._observe_reset(state, self._obs, ids)
         self._state = state
         return self._obs, rew, terminated, truncated, info
