@@ -80,9 +80,9 @@ def test_decomposed_object_from_the_corpus_gets_its_hulls_mass_and_sdf():
     import mujoco
 
     from interprior.geometry.sdf import SdfGrid
+    from interprior.reference.schema import ObjectMesh
     from interprior.sim.mesh_object import MeshObject, hull_status
     from interprior.sim.scene import SceneConfig, build_scene
-    from interprior.reference.schema import ObjectMesh
 
     om, top, leg = _table_mesh()
     grid = SdfGrid(origin=np.zeros(3), spacing=np.full(3, 0.1), values=np.ones((4, 4, 4), np.float16))

@@ -211,7 +211,6 @@ def test_humanoid_fitted_to_the_real_reference_starts_on_it(tmp_path):
     src = fixture_path("intermimic", "OMOMO_new", "sub2_largetable_000.pt")
     sys.path.insert(0, str(REPO / "benchmarks"))
     from bench_train_expert import convert_fixture
-
     from interprior.train.evaluate import _start_at_first_frames
     from interprior.train.expert import build_expert_env
 

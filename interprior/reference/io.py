@@ -28,8 +28,8 @@ from interprior.errors import InputError
 from interprior.reference import schema as S
 from interprior.reference.layout import (  # noqa: F401  (re-exported: the public io namespace)
     CHUNK_FRAMES,
-    CREATE_KWARGS,
     COMPRESSIONS,
+    CREATE_KWARGS,
     DEFAULT_COMPRESSION,
     HIDDEN_PREFIX,
     LAST_DIM,
