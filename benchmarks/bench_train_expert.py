@@ -58,6 +58,33 @@ def convert_fixture(out: Path, name: str = "OMOMO_new/sub2_largetable_000.pt", a
     return path
 
 
+def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = False) -> dict:
+    """Episode length (control steps) and r_track per step of ``actor`` under training conditions (RSI noise,
+    impulses, dynamics randomisation, InterMimic's fixed exploration std), measured the same way for every policy:
+    ``cfg.num_envs`` fresh envs stepped ``steps`` times, lengths of the episodes that ended.  ``zero``: the
+    zero-action policy (residual mode: PD on the reference alone)."""
+    import torch
+    from interprior.train.expert import build_expert_env
+
+    _, venv, _ = build_expert_env(cfg, cfg.num_envs, seed=seed)
+    gen = torch.Generator().manual_seed(seed)
+    td = venv.get_observations()
+    lengths, track = [], []
+    run = torch.zeros(venv.num_envs)
+    with torch.inference_mode():
+        for _ in range(steps):
+            mean = torch.zeros(venv.num_envs, venv.num_actions) if zero else actor(td["policy"]).float()
+            a = mean if zero else mean + cfg.ppo.init_std * torch.randn(mean.shape, generator=gen)
+            td, _, dones, extras = venv.step(a)
+            run += 1
+            track.append(float(extras["log"]["/reward/track"]))
+            for i in torch.nonzero(dones).flatten().tolist():
+                lengths.append(float(run[i]))
+                run[i] = 0
+    return {"episode_length": float(np.mean(lengths)) if lengths else float("nan"), "episodes": len(lengths),
+            "track": float(np.nanmean(track))}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
@@ -94,11 +121,16 @@ def main() -> None:
                   f"action_mode {args.action_mode} (absolute)")
     tr = ExpertTrainer(cfg, console=console)
     tr.save()  # iteration 0 = the untrained policy
+    run_cfg = tr.cfg
+    same_untrained = rollout_stats(run_cfg, tr.actor.eval())
+    same_zero = rollout_stats(run_cfg, None, zero=True)
+    tr.actor.train()
     untrained = evaluate_expert(cfg.out, corpus, out=out / "eval_untrained", render=False, console=console)
     t0 = time.perf_counter()
     summary = tr.train()
     wall = time.perf_counter() - t0
     trained = evaluate_expert(cfg.out, corpus, out=out / "eval_trained", console=console)
+    same_trained = rollout_stats(run_cfg, tr.actor.eval())
     hist = tr.history
     tail = hist[-max(1, len(hist) // 10):]
 
@@ -115,6 +147,7 @@ def main() -> None:
         "train_episode_length": {"untrained": first["episode_length"], "trained": mean(tail, "episode_length")},
         "train_track_reward": {"untrained": first["track"], "trained": mean(tail, "track")},
         "train_reward": {"untrained": first["reward"], "trained": mean(tail, "reward")},
+        "same_conditions": {"untrained": same_untrained, "trained": same_trained, "zero_action": same_zero},
         "eval_untrained": untrained["overall"], "eval_trained": trained["overall"],
         "eval_tracked_frames": {"untrained": untrained["per_sequence"][0]["tracked_frames"],
                                 "trained": trained["per_sequence"][0]["tracked_frames"]},
@@ -125,7 +158,10 @@ def main() -> None:
     table = Table(title="Stage I expert: untrained vs trained", title_justify="left")
     for c in ("metric", "untrained", "trained"):
         table.add_column(c, justify="left" if c == "metric" else "right")
-    rows = [("episode length (train conditions, steps)", *res["train_episode_length"].values()),
+    rows = [("episode length, same rollout for both (steps)", same_untrained["episode_length"],
+             same_trained["episode_length"]),
+            ("r_track per step, same rollout for both", same_untrained["track"], same_trained["track"]),
+            ("episode length (training log: 1st iteration vs last 10 %)", *res["train_episode_length"].values()),
             ("r_track per step (train conditions)", *res["train_track_reward"].values()),
             ("reward per step (train conditions)", *res["train_reward"].values()),
             ("eval tracked frames (of 152)", *res["eval_tracked_frames"].values()),
@@ -135,6 +171,8 @@ def main() -> None:
     for name, a, b in rows:
         table.add_row(name, f"{a:.3f}", f"{b:.3f}")
     console.print(table)
+    console.print(f"zero-action policy (PD on the reference alone), same rollout: episode length "
+                  f"{same_zero['episode_length']:.1f} steps, r_track {same_zero['track']:.3f}")
     console.print(f"{res['iterations']} iterations, {res['env_steps']:,} env-steps in {res['minutes']:.1f} min: "
                   f"{res['env_steps_per_s']:,.0f} env-steps/s overall, {res['collect_env_steps_per_s']:,.0f} while "
                   f"collecting; PPO update {res['update_s']:.2f} s / iteration ({args.envs * cfg.ppo.horizon} samples "
