@@ -103,8 +103,9 @@ def run_skeleton(refs: RunReferences, source: str = "corpus", spread_warn: float
     (:func:`interprior.embodiments.smplx_humanoid.skeleton_from_body_poses`); the run uses the per-joint median
     over sequences, and warns when subjects differ by more than ``spread_warn`` m (one MuJoCo model serves every
     env, so a many-subject run tracks the median subject).  The foot boxes are thickened so the feet stand on the
-    references' floor (:func:`interprior.embodiments.smplx_humanoid.fit_soles_to_floor`).  Without it the mean-shape humanoid is 6 cm shorter
-    than e.g. the InterMimic OMOMO subjects and the untrained policy starts 4 cm off its reference on average."""
+    references' floor (:func:`interprior.embodiments.smplx_humanoid.fit_soles_to_floor`).  Without the fit, the
+    mean-shape humanoid is 6 cm shorter than e.g. the InterMimic OMOMO subject and the untrained policy starts 4 cm
+    off its reference on average."""
     import warnings
 
     from interprior.embodiments import smplx_humanoid as H
