@@ -2,8 +2,8 @@
 
 InterMimic ends an episode when (``docs/field-notes.md`` §1.2): the mean key-body position error exceeds
 0.5 m, the object position error exceeds 0.5 m, the interaction-graph ratio exceeds 2, a hand contact the
-reference asks for is missing for more than 10 frames (judged per hand), or the human falls (root height below 0.15 m).  All
-thresholds live in :class:`TerminationConfig`; every kernel is batched over envs ``(N,)``.
+reference asks for is missing for more than 10 frames (judged per hand), or the human falls (root height below
+0.15 m).  All thresholds live in :class:`TerminationConfig`; every kernel is batched over envs ``(N,)``.
 """
 
 from __future__ import annotations
