@@ -78,9 +78,9 @@ def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = Fa
             td, _, dones, extras = venv.step(a)
             run += 1
             track.append(float(extras["log"]["/reward/track"]))
-            for i in torch.nonzero(dones).flatten().tolist():
-                lengths.append(float(run[i]))
-                run[i] = 0
+            done = dones.bool()
+            lengths += run[done].tolist()
+            run[done] = 0
     return {"episode_length": float(np.mean(lengths)) if lengths else float("nan"), "episodes": len(lengths),
             "track": float(np.nanmean(track))}
 

@@ -169,14 +169,11 @@ def skeleton_from_body_poses(body_pos: np.ndarray, body_quat: np.ndarray, source
     par = PARENTS[child]
     rel = R.quat_rotate(R.quat_conjugate(quat[:, par]), pos[:, child] - pos[:, par])  # (T, 51, 3) parent frame
     offsets = np.median(rel, axis=0)
-    spread = float(np.abs(rel - offsets).max()) if len(rel) else 0.0
-    if spread > tolerance:
-        worst = BODY_NAMES[1 + int(np.abs(rel - offsets).max(axis=(0, 2)).argmax())]
-        raise ValueError(f"{source}: body offsets vary by {spread * 100:.1f} cm over frames (worst {worst}); not one "
-                         f"rigid SMPL-X humanoid skeleton")
-    joints = np.zeros((len(BODY_NAMES), 3))
-    for i in child:  # parents precede children in InterMimic order
-        joints[i] = joints[PARENTS[i]] + offsets[i - 1]
+    dev = np.abs(rel - offsets).max(axis=(0, 2)) if len(rel) else np.zeros(len(child))  # (51,) per body
+    if float(dev.max()) > tolerance:
+        raise ValueError(f"{source}: body offsets vary by {float(dev.max()) * 100:.1f} cm over frames (worst "
+                         f"{BODY_NAMES[1 + int(dev.argmax())]}); not one rigid SMPL-X humanoid skeleton")
+    joints = SK.offsets_to_positions(np.vstack([np.zeros(3), offsets]), PARENTS)  # pelvis joint at the origin
     return HumanoidSkeleton(joints=joints, kind="reference")
 
 

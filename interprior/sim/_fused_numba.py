@@ -82,13 +82,16 @@ def _atan2_pos(a, b):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
+def _qmul(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
+    """Hamilton product ``a * b`` of wxyz quaternions given as scalars (``rotations.quat_mul``)."""
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+@numba.njit(inline="always")
 def _log_rel(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     """``quat_to_axis_angle(quat_mul(a, quat_conjugate(b)))`` (axis * angle, rad, angle in [0, pi])."""
-    bx, by, bz = -bx, -by, -bz
-    w = aw * bw - ax * bx - ay * by - az * bz
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    z = aw * bz + ax * by - ay * bx + az * bw
+    w, x, y, z = _qmul(aw, ax, ay, az, bw, -bx, -by, -bz)
     if w < _F0:
         w, x, y, z = -w, -x, -y, -z
     vn = math.sqrt(x * x + y * y + z * z)
@@ -259,11 +262,7 @@ _TRACK_SIG = f"void({_STATE}, {_STATE}, float32[:, ::1])"
 @numba.njit(inline="always")
 def _angle_between(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     """``rotations.quat_angle_between(a, b)`` = angle of ``conj(a) * b``: ``2 atan2(|v|, |w|)`` in [0, pi]."""
-    ax, ay, az = -ax, -ay, -az
-    w = aw * bw - ax * bx - ay * by - az * bz
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    z = aw * bz + ax * by - ay * bx + az * bw
+    w, x, y, z = _qmul(aw, -ax, -ay, -az, bw, bx, by, bz)
     vn = math.sqrt(x * x + y * y + z * z)
     w = abs(w)
     if vn == _F0 and w == _F0:  # atan2(0, 0) = 0, as torch

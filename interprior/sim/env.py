@@ -252,9 +252,14 @@ class HoiVecEnv:
                                        self.gen)
         self.backend.set_state(ids.numpy(), qpos, qvel)
 
+    def _goal_frames(self, ids=slice(None)) -> tuple[torch.Tensor, torch.Tensor]:
+        """Goal offsets (n, G) frames and their library indices (n, G) of the envs ``ids``."""
+        offsets = G.goal_offsets(self.L[ids], self.cfg.short_offsets)
+        seq, t = self.seq[ids], self.t[ids]
+        return offsets, self.lib.global_index(seq[:, None].expand_as(offsets), t[:, None] + offsets)
+
     def _observe(self, state: HoiState) -> dict[str, torch.Tensor]:
-        offsets = G.goal_offsets(self.L, self.cfg.short_offsets)
-        index = self.lib.global_index(self.seq[:, None].expand_as(offsets), self.t[:, None] + offsets)  # (N, G)
+        offsets, index = self._goal_frames()
         obs, self._goal_enc = self._kernel(state, self.lib.state, self.masks.human, self.masks.interaction,
                                            self.masks.object, offsets, self.cfg.task, goal_index=index)
         self._goal_labels = self.lib.labels[index]
@@ -267,8 +272,7 @@ class HoiVecEnv:
         of the reset rows are not needed until the next step recomputes them."""
         if 4 * len(ids) >= self.num_envs:
             return self._observe(state)
-        offsets = G.goal_offsets(self.L[ids], self.cfg.short_offsets)
-        index = self.lib.global_index(self.seq[ids][:, None].expand_as(offsets), self.t[ids][:, None] + offsets)
+        offsets, index = self._goal_frames(ids)
         sub, _ = self._kernel(state.index(ids), self.lib.state, self.masks.human[ids], self.masks.interaction[ids],
                               self.masks.object[ids], offsets, self.cfg.task, goal_index=index)
         for k, v in sub.items():
