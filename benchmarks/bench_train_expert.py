@@ -97,6 +97,8 @@ def main() -> None:
     ap.add_argument("--out", default=str(REPO / "runs" / "bench_expert"))
     ap.add_argument("--sequence", default="OMOMO_new/sub2_largetable_000.pt")
     ap.add_argument("--results-name", default=None, help="file name under benchmarks/results/")
+    ap.add_argument("--set", default="{}", help="more ExpertConfig overrides as JSON, e.g. "
+                    "'{\"ppo\": {\"use_clipped_value_loss\": false}}' (printed and saved in the results)")
     args = ap.parse_args()
 
     from interprior.train.config import ExpertConfig, apply_overrides
@@ -116,9 +118,11 @@ def main() -> None:
                                            "save_interval": 10, "action_mode": args.action_mode,
                                            "residual_scale": args.residual_scale,
                                            "ppo": {"learning_rate": args.lr, "num_learning_epochs": args.epochs}})
+    extra = json.loads(args.set)
+    cfg = apply_overrides(cfg, extra, "--set")
     console.print(f"[bold]bench_train_expert[/]: {args.sequence}, {args.envs} envs, {args.minutes:g} min; "
                   f"changed from Table B / InterMimic: learning_rate {args.lr:g} (2e-5), epochs {args.epochs} (6), "
-                  f"action_mode {args.action_mode} (absolute)")
+                  f"action_mode {args.action_mode} (absolute); --set {extra}")
     tr = ExpertTrainer(cfg, console=console)
     tr.save()  # iteration 0 = the untrained policy
     run_cfg = tr.cfg
@@ -142,7 +146,7 @@ def main() -> None:
     res = {
         "sequence": args.sequence, "envs": args.envs, "minutes": wall / 60, "iterations": summary["iterations"],
         "env_steps": summary["env_steps"], "learning_rate": args.lr, "epochs": args.epochs,
-        "action_mode": args.action_mode, "residual_scale": args.residual_scale,
+        "action_mode": args.action_mode, "residual_scale": args.residual_scale, "overrides": extra,
         "load_average_at_end": __import__("os").getloadavg()[0],
         "train_episode_length": {"untrained": first["episode_length"], "trained": mean(tail, "episode_length")},
         "train_track_reward": {"untrained": first["track"], "trained": mean(tail, "track")},

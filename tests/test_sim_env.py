@@ -61,6 +61,9 @@ def test_scene_tables_and_contact_filtering(g1_scene, humanoid_scene):
         assert sc.num_bodies == b and m.nu == nu and len(sc.contact_adr) == b
         assert sc.config.control_dt == pytest.approx(1 / 30)
         assert m.opt.timestep == pytest.approx(1 / 60 if b == 39 else 1 / 120)
+        # grasping humanoid: elliptic friction cone, impratio 10 (scene.EMBODIMENT_SCENE_DEFAULTS); the G1 keeps the default
+        assert (m.opt.cone, m.opt.impratio) == ((mujoco.mjtCone.mjCONE_PYRAMIDAL, 1.0) if b == 39
+                                                else (mujoco.mjtCone.mjCONE_ELLIPTIC, 10.0))
         robot = np.isin(m.geom_bodyid, sc.body_ids) & (m.geom_contype > 0)
         # robot geoms never collide with each other, but do with the object and the floor
         ct, ca = m.geom_contype[robot], m.geom_conaffinity[robot]
@@ -69,6 +72,13 @@ def test_scene_tables_and_contact_filtering(g1_scene, humanoid_scene):
         assert np.all((ct & m.geom_conaffinity[obj][0]) > 0)
     # a box of density 200 and 0.4 m sides weighs 12.8 kg
     assert g1_scene.model.body_mass[g1_scene.object_body_id] == pytest.approx(200 * 0.4**3)
+
+
+def test_scene_config_rejects_an_unknown_friction_cone():
+    from interprior.sim.scene import SceneConfig
+
+    with pytest.raises(ValueError, match="cone"):
+        build_embodiment_scene("g1", BOX, SceneConfig(cone="round"))
 
 
 def test_dropped_object_rests_stably(g1_scene):

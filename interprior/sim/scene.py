@@ -42,6 +42,8 @@ class SceneConfig:
     iterations: int = 20  # Newton iterations cap (converges in ~5)
     ls_iterations: int = 20
     integrator: str = "implicitfast"
+    cone: str = "pyramidal"  # friction cone: pyramidal | elliptic (see EMBODIMENT_SCENE_DEFAULTS)
+    impratio: float = 1.0  # frictional-to-normal constraint impedance ratio (> 1: stiffer friction, less slip)
     contact_sensors: bool = True
     floor_size: float = 50.0  # m, half extent of the floor plane
 
@@ -162,6 +164,10 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
     spec.option.iterations = cfg.iterations
     spec.option.ls_iterations = cfg.ls_iterations
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{cfg.integrator.upper()}")
+    if cfg.cone not in ("pyramidal", "elliptic"):
+        raise ValueError(f"SceneConfig.cone must be pyramidal | elliptic, got {cfg.cone!r}")
+    spec.option.cone = getattr(mujoco.mjtCone, f"mjCONE_{cfg.cone.upper()}")
+    spec.option.impratio = float(cfg.impratio)
     _set_robot_bits(spec, robot_bodies, cfg.self_collision)
     add_floor(spec, cfg)
     name = ""
@@ -222,8 +228,14 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
 #: not: at 1/60 s the SMPL-X humanoid's PD (kp up to 1000 N m/rad on armature 0.02 kg m^2 hinges) blows up
 #: (measured: 148 velocity blow-ups in 32 envs x 39 reference-tracking steps at 1/60 s, 7 at 1/120 s), so the
 #: humanoid steps at 1/120 s, 4 steps per 30 Hz control step.  The G1 (armature-derived gains) is stable at 1/60 s.
+#:
+#: Friction for grasping: MuJoCo's default pyramidal cone with ``impratio = 1`` makes friction soft, and a carried
+#: object creeps out of a grip that only touches it (PhysX friction does not creep).  The humanoid uses the elliptic
+#: cone with ``impratio = 10`` (MuJoCo's advice for grasping).  Measured on the real InterMimic table carry
+#: (``OMOMO_retarget/sub2_largetable_000``, PD on the reference, 32 noise-free starts): mean episode 30.2 steps
+#: (pyramidal) -> 38.7 (elliptic, 10; 100 was unstable: 21.7), r_track over the first 10 steps 0.24 -> 0.31.
 EMBODIMENT_SCENE_DEFAULTS: dict[str, SceneConfig] = {
-    "smplx_humanoid": SceneConfig(timestep=1.0 / 120.0, substeps=4),
+    "smplx_humanoid": SceneConfig(timestep=1.0 / 120.0, substeps=4, cone="elliptic", impratio=10.0),
     "g1": SceneConfig(),
     "g1_39": SceneConfig(),
 }
