@@ -58,6 +58,18 @@ def convert_fixture(out: Path, name: str = "OMOMO_new/sub2_largetable_000.pt", a
     return path
 
 
+def retarget_fixture(human_corpus: Path, out: Path) -> Path:
+    """The human reference retargeted to the G1 (``interprior retarget --to g1``), with its object asset."""
+    from interprior.assets_pipeline.corpus import fill_corpus_objects
+    from interprior.retarget.pipeline import retarget_file
+
+    retarget_file(human_corpus, out, progress=False)  # RetargetConfig() targets the G1
+    _, failures = fill_corpus_objects(out, Path(out).parent / "assets")
+    if failures:
+        raise RuntimeError(f"asset build failed: {failures}")
+    return out
+
+
 def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = False) -> dict:
     """Episode length (control steps) and r_track per step of ``actor`` under training conditions (RSI noise,
     impulses, dynamics randomisation, InterMimic's fixed exploration std), measured the same way for every policy:
@@ -96,6 +108,8 @@ def main() -> None:
     ap.add_argument("--residual-scale", type=float, default=0.5, help="rad per unit action in residual mode")
     ap.add_argument("--out", default=str(REPO / "runs" / "bench_expert"))
     ap.add_argument("--sequence", default="OMOMO_new/sub2_largetable_000.pt")
+    ap.add_argument("--embodiment", default="smplx_humanoid", choices=["smplx_humanoid", "g1"],
+                    help="g1: the converted sequence is retargeted to the G1 (interprior.retarget) before training")
     ap.add_argument("--results-name", default=None, help="file name under benchmarks/results/")
     ap.add_argument("--set", default="{}", help="more ExpertConfig overrides as JSON, e.g. "
                     "'{\"ppo\": {\"use_clipped_value_loss\": false}}' (printed and saved in the results)")
@@ -113,7 +127,10 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     corpus = convert_fixture(out / "corpus.h5", args.sequence)
+    if args.embodiment == "g1":
+        corpus = retarget_fixture(corpus, out / "corpus_g1.h5")
     cfg = apply_overrides(ExpertConfig(), {"corpus": str(corpus), "out": str(out / "run"), "num_envs": args.envs,
+                                           "embodiment": args.embodiment,
                                            "max_iterations": 100000, "max_minutes": args.minutes,
                                            "save_interval": 10, "action_mode": args.action_mode,
                                            "residual_scale": args.residual_scale,
@@ -144,7 +161,7 @@ def main() -> None:
 
     first = hist[0]
     res = {
-        "sequence": args.sequence, "envs": args.envs, "minutes": wall / 60, "iterations": summary["iterations"],
+        "sequence": args.sequence, "embodiment": args.embodiment, "envs": args.envs, "minutes": wall / 60, "iterations": summary["iterations"],
         "env_steps": summary["env_steps"], "learning_rate": args.lr, "epochs": args.epochs,
         "action_mode": args.action_mode, "residual_scale": args.residual_scale, "overrides": extra,
         "load_average_at_end": __import__("os").getloadavg()[0],
