@@ -89,17 +89,20 @@ def hinge_angles(body_quat: np.ndarray) -> np.ndarray:
     return euler_xyz(loc).reshape(loc.shape[0], -1)
 
 
-def hinge_angles_from_smpl(pose: np.ndarray, model_type: str) -> np.ndarray:
+def hinge_angles_from_smpl(pose: np.ndarray, model_type: str, dtype=np.float64) -> np.ndarray:
     """The 153 hinge angles (T, 153) rad straight from SMPL-H/SMPL-X local axis-angles ``pose`` (T, J, 3): the
     humanoid's local rotation of body k is ``U exp(aa_j) U^-1`` (``interprior.body_models.humanoid``), i.e. the
-    SMPL axis-angle with its axes permuted by ``yup_to_zup`` — no quaternion products needed."""
+    SMPL axis-angle with its axes permuted by ``yup_to_zup`` — no quaternion products needed. ``dtype`` is the
+    output's (float32: the float64 angles rounded once)."""
     from interprior.body_models.skeleton import TO_INTERMIMIC, yup_to_zup
 
-    exp = yup_to_zup(np.asarray(pose, dtype=np.float64)[:, TO_INTERMIMIC[model_type][1:]])
-    fast = R._numba_kernels() if exp.size >= 3072 else None
-    if fast is not None:  # one compiled pass: exp map + closed-form Euler angles, no temporaries
-        return fast.axis_angle_to_euler_xyz(exp).reshape(exp.shape[0], -1)
-    return euler_xyz(R.axis_angle_to_quat(exp)).reshape(exp.shape[0], -1)
+    idx = TO_INTERMIMIC[model_type][1:]
+    T = np.shape(pose)[0]
+    fast = R._numba_kernels() if T * len(idx) >= 1024 else None
+    if fast is not None:  # compiled: joint gather + y-up -> z-up permutation + exp map + Euler, no temporaries
+        return fast.smpl_to_euler_xyz(pose, idx, (2, 0, 1), dtype).reshape(T, -1)
+    exp = yup_to_zup(np.asarray(pose, dtype=np.float64)[:, idx])
+    return euler_xyz(R.axis_angle_to_quat(exp)).reshape(T, -1).astype(dtype, copy=False)
 
 
 def hinge_to_local_quats(dof_pos: np.ndarray) -> np.ndarray:
@@ -130,6 +133,13 @@ def heading_transform(root_quat0: np.ndarray, pelvis0: np.ndarray) -> tuple[np.n
     return G, np.array([-p[0], -p[1], 0.0])
 
 
+def _angular_velocity(q: np.ndarray, fps: float) -> np.ndarray:
+    """``rotations.angular_velocity`` (rad/s, (T, M, 3)) of a long wxyz track ``q`` (T, M, 4), with its atan2 as
+    one SIMD numpy call (``_rotations_numba.angular_velocity_split``, ~3x faster on the 52-body track)."""
+    fast = R._numba_kernels() if q.size >= 4096 else None
+    return R.angular_velocity(q, fps) if fast is None else fast.angular_velocity_split(q, fps)
+
+
 def make_sequence(
     sequence_id: str,
     meta: SequenceMeta,
@@ -156,7 +166,7 @@ def make_sequence(
     quat32 = unit_continuous(np.asarray(body_quat, dtype=np.float32))
     human = HumanTrack(
         root_pos=pos32[:, 0].copy(), root_quat=quat32[:, 0].copy(), body_pos=pos32, body_quat=quat32,
-        body_lin_vel=R.linear_velocity(pos32, fps), body_ang_vel=R.angular_velocity(quat32, fps),
+        body_lin_vel=R.linear_velocity(pos32, fps), body_ang_vel=_angular_velocity(quat32, fps),
         dof_pos=None if not STORE_DOF_POS else np.asarray(
             hinge_angles(body_quat) if dof_pos is None else dof_pos, dtype=np.float32),
         betas=None if betas is None else np.asarray(betas, dtype=np.float32),

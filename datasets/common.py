@@ -174,9 +174,11 @@ def as_array(
     *,
     kind: str = "float",
     finite: bool = True,
+    keep_float: bool = False,
 ) -> np.ndarray:
     """Validate ``value`` as an array of ``shape`` (None = any size) and ``kind`` ("float" accepts float32/64
-    and integers; "int"; "str"), returning float64 for floats. Wrong shape, dtype, NaN or Inf -> InputError."""
+    and integers; "int"; "str"), returning float64 for floats (``keep_float``: float32/float64 input as it is, for
+    callers that convert only the rows they use). Wrong shape, dtype, NaN or Inf -> InputError."""
     try:
         arr = np.asarray(value)
     except Exception as exc:  # noqa: BLE001 - any conversion failure is bad input
@@ -187,8 +189,10 @@ def as_array(
     if kind == "float":
         if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
             raise InputError(path, fld, f"expected a float array, got dtype {arr.dtype}")
-        arr = arr.astype(np.float64)
-        if finite and not np.isfinite(arr).all():
+        if not (keep_float and arr.dtype in (np.float32, np.float64)):
+            arr = arr.astype(np.float64, copy=False)  # no copy of float64 input (nothing here writes into it)
+        if finite and not np.isfinite(np.add.reduce(arr, axis=None)) and not np.isfinite(arr).all():  # sum first:
+            # NaN/Inf anywhere make the sum non-finite; a finite sum proves all finite (one pass, no bool array)
             bad = int((~np.isfinite(arr)).sum())
             raise InputError(path, fld, f"{bad} NaN/Inf values")
     elif kind == "int" and not np.issubdtype(arr.dtype, np.integer):

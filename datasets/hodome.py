@@ -123,16 +123,47 @@ def _legacy_arrays(seq_dir: Path) -> dict:
     return out
 
 
+def _source_rows(seconds: np.ndarray):
+    """How the 30 fps samples of source times ``seconds`` (T,) s are taken: ``(rows, None, None)`` when every
+    target time falls on a source sample (regular 60 fps capture: weights < 1e-9 of a frame) — ``rows`` a slice
+    when evenly spaced (a view, no copy), else an index array — or ``(None, left, w)`` for slerp/lerp."""
+    _, left, w = resample_indices(seconds, TARGET_FPS)
+    if not np.all(w < 1e-9):
+        return None, left, w
+    step = int(left[1] - left[0]) if len(left) > 1 else 1
+    if step > 0 and np.array_equal(left, left[0] + step * np.arange(len(left))):
+        return slice(int(left[0]), int(left[-1]) + 1, step), None, None
+    return left, None, None
+
+
+def _interpolate(left: np.ndarray, w: np.ndarray, pose: np.ndarray, trans: np.ndarray, orot: np.ndarray,
+                 otrans: np.ndarray):
+    """Slerp every joint (axis-angle (T, J, 3)) and object rotation ((T, 3, 3)), lerp the translations (T, 3) m."""
+    q = slerp_at(R.axis_angle_to_quat(pose), left, w)
+    oq = slerp_at(R.matrix_to_quat(orot), left, w)
+    return (R.quat_to_axis_angle(q), lerp_at(trans, left, w), R.quat_to_matrix(oq), lerp_at(otrans, left, w))
+
+
 def _resample(seconds: np.ndarray, pose: np.ndarray, trans: np.ndarray, orot: np.ndarray, otrans: np.ndarray):
     """60 fps -> 30 fps: slerp every joint and object rotation, lerp the translations.  When every 30 fps time
     falls on a source sample (regular 60 fps capture: weights < 1e-9 of a frame) this is a gather of every second
     frame, taken directly: the same rotations, the source's own axis-angle values, and 3x faster."""
-    _, left, w = resample_indices(seconds, TARGET_FPS)
-    if np.all(w < 1e-9):
-        return pose[left], trans[left], orot[left], otrans[left]
-    q = slerp_at(R.axis_angle_to_quat(pose), left, w)
-    oq = slerp_at(R.matrix_to_quat(orot), left, w)
-    return (R.quat_to_axis_angle(q), lerp_at(trans, left, w), R.quat_to_matrix(oq), lerp_at(otrans, left, w))
+    rows, left, w = _source_rows(seconds)
+    if rows is not None:
+        return pose[rows], trans[rows], orot[rows], otrans[rows]
+    return _interpolate(left, w, pose, trans, orot, otrans)
+
+
+def _f64(x: np.ndarray) -> np.ndarray:
+    """float64 view or exact copy (the ground npz stores float32: only the rows kept are converted)."""
+    return np.asarray(x, dtype=np.float64)
+
+
+def _offset_rows(rows, s0: int):
+    """``rows`` (slice or index array) of a segment starting at row ``s0`` as rows of the whole sequence."""
+    if isinstance(rows, slice):
+        return slice(rows.start + s0, rows.stop + s0, rows.step)
+    return rows + s0
 
 
 def _segments(frames: np.ndarray) -> list[tuple[int, int]]:
@@ -181,30 +212,41 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         otrans = otrans + np.einsum("tij,j->ti", orot, c)  # uncentred template: p = R c + T
         src_files = sorted((seq_dir / "smplh").glob("*.json")) + sorted(opath.glob("*.json"))
         frames, floor, model = a["frames"], "feet+object", "smplh"
+
+        def pose_rows(rows, pose=pose):
+            return pose[rows]
     else:
         hpath = Path(item.path)
         opath = root / "object" / f"{seq_name}.npz"
         h, o = load_npz(hpath), load_npz(opath)
         frames = as_array(require(h, "frame_ids", hpath), hpath, "frame_ids", (None,), kind="int")
         T = len(frames)
-        go = as_array(require(h, "global_orient", hpath), hpath, "global_orient", (T, 3))
-        body = as_array(require(h, "body_pose", hpath), hpath, "body_pose", (T, 63))
-        lh = as_array(require(h, "left_hand_pose", hpath), hpath, "left_hand_pose", (T, 45))
-        rhp = as_array(require(h, "right_hand_pose", hpath), hpath, "right_hand_pose", (T, 45))
-        trans = as_array(require(h, "transl", hpath), hpath, "transl", (T, 3))
+        go = as_array(require(h, "global_orient", hpath), hpath, "global_orient", (T, 3), keep_float=True)
+        body = as_array(require(h, "body_pose", hpath), hpath, "body_pose", (T, 63), keep_float=True)
+        lh = as_array(require(h, "left_hand_pose", hpath), hpath, "left_hand_pose", (T, 45), keep_float=True)
+        rhp = as_array(require(h, "right_hand_pose", hpath), hpath, "right_hand_pose", (T, 45), keep_float=True)
+        trans = as_array(require(h, "transl", hpath), hpath, "transl", (T, 3), keep_float=True)
         b = as_array(require(h, "betas", hpath), hpath, "betas", (None,) * np.ndim(h["betas"]))
         betas = b.reshape(-1, b.shape[-1])[0]
         if betas.size != 10:
             raise InputError(hpath, "betas", f"expected 10 betas (smplx neutral), got {betas.size}")
-        pose = np.zeros((T, 55, 3))
-        pose[:, 0], pose[:, 1:22] = go, body.reshape(T, 21, 3)
+        blocks = [(slice(0, 1), go.reshape(T, 1, 3)), (slice(1, 22), body.reshape(T, 21, 3))]
         for k, sl in (("jaw_pose", 22), ("leye_pose", 23), ("reye_pose", 24)):
             if k in h:
-                pose[:, sl] = as_array(h[k], hpath, k, (T, 3))
-        pose[:, 25:40], pose[:, 40:55] = lh.reshape(T, 15, 3), rhp.reshape(T, 15, 3)
+                blk = as_array(h[k], hpath, k, (T, 3), keep_float=True)
+                blocks.append((slice(sl, sl + 1), blk.reshape(T, 1, 3)))
+        blocks += [(slice(25, 40), lh.reshape(T, 15, 3)), (slice(40, 55), rhp.reshape(T, 15, 3))]
+
+        def pose_rows(rows, blocks=blocks):  # the (n, 55, 3) SMPL-X pose of source rows ``rows`` only
+            n = len(range(T)[rows]) if isinstance(rows, slice) else len(rows)
+            out = np.zeros((n, 55, 3))
+            for sl, block in blocks:
+                out[:, sl] = block[rows]  # float32 -> float64 is exact
+            return out
+
         rest, kind = rest_joints("smplx", "neutral", betas, options.body_models_dir, flat_hand_mean=True)
-        orot = as_array(require(o, "object_R", opath), opath, "object_R", (T, 3, 3))
-        otrans = as_array(require(o, "object_T", opath), opath, "object_T", (T, 3))
+        orot = as_array(require(o, "object_R", opath), opath, "object_R", (T, 3, 3), keep_float=True)
+        otrans = as_array(require(o, "object_T", opath), opath, "object_T", (T, 3), keep_float=True)
         mpath = root / "scaned_object" / obj / f"{obj}_face1000.obj"
         v, f = load_mesh(mpath)
         mesh, _ = canonical_object(object_id("hodome", obj), v, f, mpath, G=RX_PLUS_90)  # the npz poses the vertex-mean-centred mesh
@@ -221,7 +263,13 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         notes.append(f"frame-number gaps: split into {len(segs)} segments")
     for k, (s0, s1) in enumerate(segs):
         secs = np.asarray(frames[s0:s1], dtype=np.float64) / SOURCE_FPS
-        p30, t30, r30, o30 = _resample(secs, pose[s0:s1], trans[s0:s1], orot[s0:s1], otrans[s0:s1])
+        rows, left, w = _source_rows(secs)
+        if rows is not None:  # regular clock: the 30 fps samples are source rows (the pose is built on those only)
+            rows = _offset_rows(rows, s0)
+            p30, t30, r30, o30 = pose_rows(rows), _f64(trans[rows]), _f64(orot[rows]), _f64(otrans[rows])
+        else:
+            p30, t30, r30, o30 = _interpolate(left, w, pose_rows(slice(s0, s1)), _f64(trans[s0:s1]),
+                                              _f64(orot[s0:s1]), _f64(otrans[s0:s1]))
         sid = f"hodome:{layout}:{seq_name}" + ("" if len(segs) == 1 else f":seg{k}")
         meta = SequenceMeta(dataset="hodome", source_file=str(item.path), source_sha256=sha,
                             subject=seq_name.split("_")[0], gender="neutral", object_id=mesh.object_id, fps=TARGET_FPS,

@@ -78,7 +78,10 @@ def smpl_sequence(
     else:
         body_pos, body_quat = rigid_transform(G2, d2, bodies.body_pos, bodies.body_quat)
         pos_o, quat_o = rigid_transform(G2, d2, pos_o, quat_o)
-        pose_f, trans_f = transform_params(pose_w, trans_w, j0, G2, d2)
+        if np.array_equal(G2, np.eye(3)):  # the floor shift alone moves transl only (no root round trip)
+            pose_f, trans_f = pose_w, trans_w + d2
+        else:
+            pose_f, trans_f = transform_params(pose_w, trans_w, j0, G2, d2)
     extra["skeleton_kind"] = skeleton_kind
     extra["smpl_model"] = model_type
     meta.extra = extra
@@ -86,4 +89,4 @@ def smpl_sequence(
     flat = hand_mean is None or not np.any(hand_mean)  # else the model adds a mean hand: use the body rotations
     return make_sequence(sequence_id, meta, body_pos, body_quat, pos_o, quat_o,
                          smpl_pose=pose_f, smpl_trans=trans_f, betas=betas,
-                         dof_pos=hinge_angles_from_smpl(pose_f, model_type) if flat else None)
+                         dof_pos=hinge_angles_from_smpl(pose_f, model_type, np.float32) if flat else None)

@@ -141,3 +141,142 @@ def axis_angle_to_euler_xyz(aa: np.ndarray) -> np.ndarray:
     out = np.empty_like(flat)
     axis_angle_to_euler_xyz_kernel(flat, out)
     return out.reshape(np.shape(aa))
+
+
+# ----------------------------------------------------------------------------- SMPL axis-angles -> hinge angles
+# numba's scalar ``math.asin``/``math.atan2`` call libm once per value (~15-25 ns); numpy's SIMD loops for
+# float64 ``arcsin``/``arctan2`` (SVML on AVX-512 CPUs) are ~10x faster.  So the exp map and the arguments of the three
+# inverse trig functions are formed in one compiled pass, the inverse functions run as numpy ufuncs on contiguous
+# rows, and the rare gimbal-locked rotations are redone by the scalar formula.  Same formulas as
+# ``axis_angle_to_euler_xyz_kernel``; only libm vs numpy's asin/atan2 differ (a few float64 ulp).
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _exp_quat(ax, ay, az):  # pragma: no cover - compiled
+    angle = math.sqrt(ax * ax + ay * ay + az * az)
+    half = 0.5 * angle
+    k = 0.5 * (math.sin(half) / half if half != 0.0 else 1.0)
+    return math.cos(half), ax * k, ay * k, az * k
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def smpl_euler_args_kernel(pose, idx, perm, args):  # pragma: no cover - compiled
+    """For SMPL axis-angles ``pose`` (T, J, 3) rad: the rotation of joint ``idx[k]`` with its components taken in
+    ``perm`` order (``(2, 0, 1)``: y-up -> z-up), as the clipped ``asin`` argument and the two ``atan2`` argument
+    pairs of the intrinsic XYZ Euler angles, into ``args`` (5, T * K) (row n = t * K + k)."""
+    T, K = pose.shape[0], idx.shape[0]
+    p0, p1, p2 = perm[0], perm[1], perm[2]
+    for t in range(T):
+        for kk in range(K):
+            j = idx[kk]
+            w, x, y, z = _exp_quat(pose[t, j, p0], pose[t, j, p1], pose[t, j, p2])
+            n = t * K + kk
+            s = 2.0 * (x * z + w * y)
+            args[0, n] = min(1.0, max(-1.0, s))
+            args[1, n] = 2.0 * (w * x - y * z)
+            args[2, n] = 1.0 - 2.0 * (x * x + y * y)
+            args[3, n] = 2.0 * (w * z - x * y)
+            args[4, n] = 1.0 - 2.0 * (y * y + z * z)
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def smpl_euler_finish_kernel(pose, idx, perm, args, ang, out):  # pragma: no cover - compiled
+    """Interleave the angles ``ang`` (3, T * K) into ``out`` (T * K, 3) (any float dtype: one rounding) and redo
+    the gimbal-locked rows (``|args[0]| > 1 - 1e-9``): ``a = atan2(±R10, R11)``, ``c = 0`` (as
+    ``axis_angle_to_euler_xyz_kernel``)."""
+    K = idx.shape[0]
+    for n in range(out.shape[0]):
+        s = args[0, n]
+        if abs(s) > 1.0 - 1e-9:
+            t, j = n // K, idx[n % K]
+            w, x, y, z = _exp_quat(pose[t, j, perm[0]], pose[t, j, perm[1]], pose[t, j, perm[2]])
+            out[n, 0] = math.atan2(math.copysign(1.0, s) * 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z))
+            out[n, 1] = ang[1, n]
+            out[n, 2] = 0.0
+        else:
+            out[n, 0] = ang[0, n]
+            out[n, 1] = ang[1, n]
+            out[n, 2] = ang[2, n]
+
+
+#: Rotations per block of :func:`smpl_to_euler_xyz` (its scratch rows stay in the L2 cache).
+EULER_BLOCK = 8192
+
+
+def smpl_to_euler_xyz(pose: np.ndarray, idx: np.ndarray, perm=(2, 0, 1), dtype=np.float64) -> np.ndarray:
+    """Intrinsic XYZ Euler angles (T, K, 3) rad of the axis-angles ``pose[:, idx][..., perm]`` (``pose`` (T, J, 3)
+    rad): ``axis_angle_to_euler_xyz`` with the joint gather and the axis permutation folded in (no copies), in
+    ``dtype`` (float32 output is the float64 result rounded once).  Runs in blocks of whole frames."""
+    pose = np.ascontiguousarray(pose, dtype=np.float64)
+    idx = np.ascontiguousarray(idx, dtype=np.int64)
+    perm = np.asarray(perm, dtype=np.int64)
+    T, K = pose.shape[0], idx.shape[0]
+    out = np.empty((T * K, 3), dtype=dtype)
+    step = max(1, EULER_BLOCK // max(K, 1))  # frames per block
+    nmax = min(T, step) * K
+    args, ang = np.empty((5, nmax)), np.empty((3, nmax))
+    for t0 in range(0, T, step):
+        t1 = min(T, t0 + step)
+        n = (t1 - t0) * K
+        a, g = args[:, :n], ang[:, :n]
+        smpl_euler_args_kernel(pose[t0:t1], idx, perm, a)
+        np.arctan2(a[1], a[2], out=g[0])
+        np.arcsin(a[0], out=g[1])
+        np.arctan2(a[3], a[4], out=g[2])
+        smpl_euler_finish_kernel(pose[t0:t1], idx, perm, a, g, out[t0 * K:t1 * K])
+    return out.reshape(T, K, 3)
+
+
+# ----------------------------------------------------------------------------------- angular velocity, split
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _angvel_delta_kernel(q, out, nw):  # pragma: no cover - compiled
+    """Pass 1 of :func:`angular_velocity_split`: per frame t >= 1 the vector part of ``q_t * q_{t-1}^-1``
+    (hemisphere w >= 0) into ``out`` (T, M, 3) and its norm and w into ``nw`` (2, T, M)."""
+    T, M = q.shape[0], q.shape[1]
+    for t in range(1, T):
+        for m in range(M):
+            w1, x1, y1, z1 = q[t, m, 0], q[t, m, 1], q[t, m, 2], q[t, m, 3]
+            w0, x0, y0, z0 = q[t - 1, m, 0], -q[t - 1, m, 1], -q[t - 1, m, 2], -q[t - 1, m, 3]
+            w = w1 * w0 - x1 * x0 - y1 * y0 - z1 * z0
+            x = w1 * x0 + x1 * w0 + y1 * z0 - z1 * y0
+            y = w1 * y0 - x1 * z0 + y1 * w0 + z1 * x0
+            z = w1 * z0 + x1 * y0 - y1 * x0 + z1 * w0
+            if w < 0.0:
+                w, x, y, z = -w, -x, -y, -z
+            out[t, m, 0] = x
+            out[t, m, 1] = y
+            out[t, m, 2] = z
+            nw[0, t, m] = math.sqrt(x * x + y * y + z * z)
+            nw[1, t, m] = w
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _angvel_scale_kernel(nw, theta, fps, out):  # pragma: no cover - compiled
+    """Pass 2: ``out[t] *= 2 atan2(n, w) / n * fps`` (``theta`` = atan2(n, w)); small rotations ``2 / w``."""
+    T, M = out.shape[0], out.shape[1]
+    for t in range(1, T):
+        for m in range(M):
+            n, w = nw[0, t, m], nw[1, t, m]
+            if n < 1e-7:
+                s = 2.0 / max(w, 1e-12)
+            else:
+                s = 2.0 * theta[t, m] / n
+            s *= fps
+            out[t, m, 0] = out[t, m, 0] * s
+            out[t, m, 1] = out[t, m, 1] * s
+            out[t, m, 2] = out[t, m, 2] * s
+    if T > 1:
+        out[0] = out[1]
+    else:
+        out[:] = 0.0
+
+
+def angular_velocity_split(q: np.ndarray, fps: float) -> np.ndarray:
+    """:func:`angular_velocity` with the ``atan2`` taken out of the compiled loop as one numpy ufunc call (SIMD;
+    numba calls libm per value): the same formulas and dtypes, only the atan2 implementation differs (an ulp).
+    ``q`` (T, ..., 4) wxyz float32/float64 -> (T, ..., 3) rad/s, same dtype."""
+    flat = np.ascontiguousarray(q.reshape(q.shape[0], -1, 4))
+    out = np.empty(flat.shape[:2] + (3,), dtype=flat.dtype)
+    nw = np.ones((2,) + flat.shape[:2], dtype=flat.dtype)  # row 0 (frame 0) unused
+    _angvel_delta_kernel(flat, out, nw)
+    theta = np.arctan2(nw[0], nw[1])
+    _angvel_scale_kernel(nw, theta, float(fps), out)
+    return out.reshape(q.shape[:-1] + (3,))
