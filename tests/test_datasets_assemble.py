@@ -48,3 +48,54 @@ def test_rigid_and_heading_transforms():
     assert np.allclose(R.quat_angle_between(q2[1:], q2[:1]), R.quat_angle_between(q[1:], q[:1]))
     p3, q3 = rigid_transform(np.eye(3), np.array([0, 0, 0.5]), p, q)  # a pure floor shift
     assert np.allclose(p3 - p, [0, 0, 0.5]) and np.array_equal(q3, q)
+
+
+def test_compiled_smpl_hinge_angles_equal_the_numpy_reference():
+    """The blocked SIMD kernel (gather + y-up -> z-up + exp map + Euler) equals the numpy path on random
+    axis-angles up to 2.5 pi, across block boundaries, at gimbal lock and at the zero rotation."""
+    from interprior.body_models.skeleton import TO_INTERMIMIC, yup_to_zup
+    from interprior.geometry import _rotations_numba as K
+
+    g = np.random.default_rng(7)
+    for model, J in (("smplh", 52), ("smplx", 55)):
+        T = K.EULER_BLOCK // 51 * 2 + 5  # three blocks, the last one partial
+        axis = R.quat_normalize(g.normal(size=(T, J, 4)))[..., 1:]
+        pose = axis / np.linalg.norm(axis, axis=-1, keepdims=True) * g.uniform(0, 2.5 * np.pi, size=(T, J, 1))
+        idx = TO_INTERMIMIC[model][1:]
+        locked = R.quat_to_axis_angle(R.euler_to_quat(np.array([[0.3, np.pi / 2, -0.2], [1.0, -np.pi / 2, 0.5]]),
+                                                      "XYZ"))  # fmt: skip
+        pose[3, idx[4]] = locked[0][[1, 2, 0]]  # z-up (a, b, c) = y-up (b, c, a)
+        pose[T - 1, idx[50]] = locked[1][[1, 2, 0]]
+        pose[5, idx[7]] = 0.0
+        ref = euler_xyz(R.axis_angle_to_quat(yup_to_zup(pose[:, idx]))).reshape(T, -1)
+        got = hinge_angles_from_smpl(pose, model)
+        assert got.dtype == np.float64 and got.shape == (T, 153)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+        assert got[3, 12:15][2] == 0.0 and got[T - 1, 150:153][2] == 0.0  # lock: all of it in a, c = 0
+        got32 = hinge_angles_from_smpl(pose, model, np.float32)
+        assert got32.dtype == np.float32
+        np.testing.assert_array_equal(got32, got.astype(np.float32))
+
+
+def test_split_angular_velocity_equals_the_numpy_reference():
+    """``angular_velocity_split`` (atan2 as one numpy call) equals the numpy definition: backward differences of
+    the log map, frame 0 copies frame 1, a single frame gives zeros; float32 stays float32."""
+    from interprior.geometry import _rotations_numba as K
+
+    g = np.random.default_rng(11)
+    T, M = 400, 52
+    q = R.axis_angle_to_quat(np.cumsum(g.normal(scale=0.08, size=(T, M, 3)), axis=0))
+    q[50] = q[49]  # no motion
+    q[90] = -q[89]  # the same rotation with the other sign is no motion either
+    q[120:] = R.quat_mul(R.axis_angle_to_quat(np.array([0.0, 0.0, 3.0])), q[120:])  # one large jump
+    dq = R.quat_mul(q[1:], R.quat_conjugate(q[:-1]))
+    ref = np.concatenate([np.zeros((1, M, 3)), R.quat_to_axis_angle(dq) * 30.0])
+    ref[0] = ref[1]
+    got = K.angular_velocity_split(q, 30.0)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+    assert np.abs(got[50]).max() < 1e-9 and np.abs(got[90]).max() < 1e-9
+    got32 = K.angular_velocity_split(q.astype(np.float32), 30.0)
+    assert got32.dtype == np.float32
+    np.testing.assert_allclose(got32, ref, rtol=0, atol=2e-4)
+    np.testing.assert_allclose(got32, K.angular_velocity(q.astype(np.float32), 30.0), rtol=1e-6, atol=1e-5)
+    assert np.array_equal(K.angular_velocity_split(q[:1], 30.0), np.zeros((1, M, 3)))
