@@ -163,10 +163,15 @@ def make_sequence(
     # Same definition as schema.human_from_poses (unit, sign-continuous quaternions; backward differences, frame 0
     # copies frame 1), computed in float32 — the stored precision — which makes conversion ~2.5x faster.
     pos32 = np.ascontiguousarray(body_pos, dtype=np.float32)
-    quat32 = unit_continuous(np.asarray(body_quat, dtype=np.float32))
+    fast = R._numba_kernels() if np.size(body_quat) >= 4096 else None
+    if fast is not None and np.asarray(body_quat).dtype == np.float64:  # one pass, no float32 copy first
+        quat32 = fast.normalize_continuous_f32(body_quat)
+    else:
+        quat32 = unit_continuous(np.asarray(body_quat, dtype=np.float32))
     human = HumanTrack(
         root_pos=pos32[:, 0].copy(), root_quat=quat32[:, 0].copy(), body_pos=pos32, body_quat=quat32,
-        body_lin_vel=R.linear_velocity(pos32, fps), body_ang_vel=_angular_velocity(quat32, fps),
+        body_lin_vel=R.linear_velocity(pos32, fps) if fast is None else fast.linear_velocity(pos32, fps),
+        body_ang_vel=_angular_velocity(quat32, fps),
         dof_pos=None if not STORE_DOF_POS else np.asarray(
             hinge_angles(body_quat) if dof_pos is None else dof_pos, dtype=np.float32),
         betas=None if betas is None else np.asarray(betas, dtype=np.float32),

@@ -22,7 +22,7 @@ import functools
 import hashlib
 import json
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -133,14 +133,15 @@ def sha256_files(paths: list[str | Path]) -> str:
     return hashlib.sha256("".join(sha256_file(p) for p in paths).encode()).hexdigest()
 
 
-def load_npz(path: str | Path) -> dict[str, np.ndarray]:
-    """All arrays of an ``.npz`` (no pickles allowed); a truncated or corrupt archive is an InputError."""
+def load_npz(path: str | Path, keys: Collection[str] | None = None) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` (all, or those of ``keys`` that it holds; no pickles allowed); a truncated or
+    corrupt archive is an InputError."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, None, "file not found")
     try:
         with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
+            return {k: z[k] for k in z.files if keys is None or k in keys}
     except ValueError as exc:
         if "pickle" in str(exc).lower():
             raise InputError(path, None, "array stored as a pickled object (refused; plain arrays only)") from exc

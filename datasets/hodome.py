@@ -49,6 +49,9 @@ from .smplseq import smpl_sequence
 
 SOURCE_FPS = 60.0
 TARGET_FPS = 30.0
+#: The keys of a ground-layout ``smplx/<Seq>.npz`` that the converter reads.
+GROUND_KEYS = frozenset({"frame_ids", "global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "transl",
+                         "betas", "jaw_pose", "leye_pose", "reye_pose"})
 GAP_FRAMES = 2.5  # source frames: one missing 60 fps frame is interpolated, longer gaps split
 
 
@@ -218,7 +221,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
     else:
         hpath = Path(item.path)
         opath = root / "object" / f"{seq_name}.npz"
-        h, o = load_npz(hpath), load_npz(opath)
+        h, o = load_npz(hpath, GROUND_KEYS), load_npz(opath)  # not the unused expression coefficients
         frames = as_array(require(h, "frame_ids", hpath), hpath, "frame_ids", (None,), kind="int")
         T = len(frames)
         go = as_array(require(h, "global_orient", hpath), hpath, "global_orient", (T, 3), keep_float=True)

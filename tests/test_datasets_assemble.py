@@ -99,3 +99,27 @@ def test_split_angular_velocity_equals_the_numpy_reference():
     np.testing.assert_allclose(got32, ref, rtol=0, atol=2e-4)
     np.testing.assert_allclose(got32, K.angular_velocity(q.astype(np.float32), 30.0), rtol=1e-6, atol=1e-5)
     assert np.array_equal(K.angular_velocity_split(q[:1], 30.0), np.zeros((1, M, 3)))
+
+
+def test_one_pass_track_kernels_give_the_same_bits_as_numpy():
+    """``linear_velocity`` and ``normalize_continuous_f32`` are the numpy definitions bit for bit: backward
+    differences (frame 0 = frame 1, one frame -> zeros); float32 unit quaternions with running hemisphere signs,
+    zero-norm quaternions left alone."""
+    from interprior.geometry import _rotations_numba as K
+    from interprior.reference.schema import _continuous
+
+    g = np.random.default_rng(5)
+    p = g.normal(size=(300, 52, 3)).astype(np.float32)
+    ref = np.concatenate([(p[1:2] - p[:1]) * 30.0, (p[1:] - p[:-1]) * 30.0])
+    np.testing.assert_array_equal(K.linear_velocity(p, 30.0), ref)
+    assert K.linear_velocity(p, 30.0).dtype == np.float32
+    np.testing.assert_array_equal(K.linear_velocity(p[:1], 30.0), np.zeros((1, 52, 3), np.float32))
+    q = R.axis_angle_to_quat(np.cumsum(g.normal(scale=0.4, size=(300, 52, 3)), axis=0))
+    q = q * g.uniform(0.5, 2.0, size=(300, 52, 1)) * np.where(g.random((300, 52, 1)) < 0.3, -1.0, 1.0)
+    q[40, 3] = 0.0  # a zero quaternion keeps the running sign
+    q32 = q.astype(np.float32)
+    ref = _continuous(R.quat_normalize(q32))
+    got = K.normalize_continuous_f32(q)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, ref)
+    assert np.all(np.sum(got[1:] * got[:-1], axis=-1)[41:] >= 0)  # one hemisphere between consecutive frames

@@ -280,3 +280,60 @@ def angular_velocity_split(q: np.ndarray, fps: float) -> np.ndarray:
     theta = np.arctan2(nw[0], nw[1])
     _angvel_scale_kernel(nw, theta, float(fps), out)
     return out.reshape(q.shape[:-1] + (3,))
+
+
+# ------------------------------------------------------------------------- one-pass track kernels (float32)
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def linear_velocity_kernel(p, fps, out):  # pragma: no cover - compiled
+    """``rotations.linear_velocity`` of tracks ``p`` (T, M, 3) m into ``out`` (T, M, 3) m/s, in ``p``'s dtype
+    (``fps`` of that dtype): backward differences ``(p_t - p_{t-1}) * fps``, frame 0 copies frame 1."""
+    T, M = p.shape[0], p.shape[1]
+    for t in range(1, T):
+        for m in range(M):
+            for k in range(3):
+                out[t, m, k] = (p[t, m, k] - p[t - 1, m, k]) * fps
+    if T > 1:
+        out[0] = out[1]
+    else:
+        out[:] = 0.0
+
+
+def linear_velocity(p: np.ndarray, fps: float) -> np.ndarray:
+    """``rotations.linear_velocity`` for a numpy track (T, ..., 3) in one pass (no difference/concatenate
+    temporaries); the same float operations, so the same bits."""
+    flat = np.ascontiguousarray(p.reshape(p.shape[0], -1, 3))
+    out = np.empty_like(flat)
+    linear_velocity_kernel(flat, flat.dtype.type(fps), out)
+    return out.reshape(p.shape)
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def normalize_continuous_f32_kernel(q, out):  # pragma: no cover - compiled
+    """``normalize_continuous_kernel`` of ``q.astype(float32)`` for float64 ``q`` (T, M, 4), into float32 ``out``
+    without the float32 copy: each component is rounded to float32 on load, then the same float32 arithmetic."""
+    T, M = q.shape[0], q.shape[1]
+    sign = np.ones(M, dtype=np.float32)
+    for t in range(T):
+        for m in range(M):
+            w, x = np.float32(q[t, m, 0]), np.float32(q[t, m, 1])
+            y, z = np.float32(q[t, m, 2]), np.float32(q[t, m, 3])
+            n = math.sqrt(w * w + x * x + y * y + z * z)
+            if n > 1e-8:
+                w, x, y, z = w / n, x / n, y / n, z / n
+            if t > 0 and sign[m] * (w * out[t - 1, m, 0] + x * out[t - 1, m, 1] + y * out[t - 1, m, 2]
+                                    + z * out[t - 1, m, 3]) < 0.0:
+                sign[m] = -sign[m]
+            if sign[m] < 0.0:
+                w, x, y, z = -w, -x, -y, -z
+            out[t, m, 0] = w
+            out[t, m, 1] = x
+            out[t, m, 2] = y
+            out[t, m, 3] = z
+
+
+def normalize_continuous_f32(q: np.ndarray) -> np.ndarray:
+    """``normalize_continuous(q.astype(np.float32))`` for a float64 track (T, ..., 4) in one pass."""
+    flat = np.ascontiguousarray(np.asarray(q, dtype=np.float64).reshape(q.shape[0], -1, 4))
+    out = np.empty(flat.shape, dtype=np.float32)
+    normalize_continuous_f32_kernel(flat, out)
+    return out.reshape(q.shape)
