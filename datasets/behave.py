@@ -58,8 +58,39 @@ _TIMES_RE = re.compile(r"^t(\d+\.\d+)$", re.MULTILINE)
 def frame_seconds(times: np.ndarray, path: Path, fld: str = "frame_times") -> np.ndarray:
     """``'t0003.033'`` strings (T,) -> seconds (T,); malformed or non-increasing -> InputError.
 
-    One regex pass over all rows (a per-row match was 12 % of a BEHAVE conversion); the row-by-row check runs
-    only to name the first malformed row."""
+    Rows of one width (BEHAVE's) are parsed on their character codes; any other layout goes through one regex
+    pass over all rows (a per-row match was 12 % of a BEHAVE conversion), whose row-by-row check runs only to name
+    the first malformed row. Both give ``float()`` of the digits."""
+    out = _fixed_width_seconds(np.asarray(times))
+    if out is None:
+        out = _regex_seconds(times, path, fld)
+    if len(out) > 1 and np.any(np.diff(out) <= 0):
+        raise InputError(path, fld, f"frame times not increasing at row {int(np.argmin(np.diff(out)) + 1)}")
+    return out
+
+
+def _fixed_width_seconds(times: np.ndarray) -> np.ndarray | None:
+    """Seconds (T,) of ``'t<digits>.<digits>'`` rows that all have one width and the point in one column (the
+    BEHAVE layout), parsed on the character codes without Python strings; None when they do not (or ``times`` is
+    not a str array): the regex path then parses and names a bad row. ``n / 10^k`` of exact integers is the
+    correctly rounded decimal, i.e. what ``float()`` gives."""
+    if times.dtype.kind != "U" or times.ndim != 1 or times.size == 0:
+        return None
+    width = times.dtype.itemsize // 4
+    codes = np.ascontiguousarray(times).view(np.uint32).reshape(-1, width)
+    dots = np.flatnonzero(codes[0] == ord("."))
+    if width > 17 or dots.size != 1 or not 2 <= int(dots[0]) <= width - 2:
+        return None
+    dot = int(dots[0])
+    digits = np.delete(codes[:, 1:], dot - 1, axis=1).astype(np.int64) - ord("0")
+    if not ((codes[:, 0] == ord("t")).all() and (codes[:, dot] == ord(".")).all()
+            and ((digits >= 0) & (digits <= 9)).all()):
+        return None
+    n = digits @ (10 ** np.arange(digits.shape[1] - 1, -1, -1, dtype=np.int64))
+    return n.astype(np.float64) / float(10 ** (width - 1 - dot))
+
+
+def _regex_seconds(times: np.ndarray, path: Path, fld: str) -> np.ndarray:
     rows = [str(s) for s in times.tolist()]
     joined = "\n".join(rows)
     found = _TIMES_RE.findall(joined)
@@ -67,10 +98,7 @@ def frame_seconds(times: np.ndarray, path: Path, fld: str = "frame_times") -> np
         for i, s in enumerate(rows):
             if not _TIME_RE.match(s):
                 raise InputError(path, fld, f"row {i}: malformed frame time {s!r} (expected like 't0003.033')")
-    out = np.array(found, dtype=np.float64)
-    if len(out) > 1 and np.any(np.diff(out) <= 0):
-        raise InputError(path, fld, f"frame times not increasing at row {int(np.argmin(np.diff(out)) + 1)}")
-    return out
+    return np.array(found, dtype=np.float64)
 
 
 def segments(seconds: np.ndarray, fps: float = FPS) -> list[tuple[int, int]]:

@@ -191,3 +191,20 @@ def test_frame_times_parse_and_malformed_rows_are_named(tmp_path):
             frame_seconds(np.array(bad), src)
     with pytest.raises(InputError, match="not increasing at row 2"):
         frame_seconds(np.array(["t0001.000", "t0002.000", "t0002.000"]), src)
+
+
+def test_fixed_width_frame_times_equal_float_of_the_digits():
+    """The character-code parser of one-width rows gives exactly ``float()`` of the digits (and the regex path's
+    result); rows of mixed width or with other characters fall back to the regex path."""
+    from interprior.datasets.behave import _fixed_width_seconds, _regex_seconds
+
+    g = np.random.default_rng(2)
+    ms = np.sort(g.choice(10**7, size=5000, replace=False))
+    rows = np.array([f"t{m // 1000:04d}.{m % 1000:03d}" for m in ms])
+    fast = _fixed_width_seconds(rows)
+    np.testing.assert_array_equal(fast, [float(r[1:]) for r in rows])
+    np.testing.assert_array_equal(fast, _regex_seconds(rows, Path("x.npz"), "frame_times"))
+    assert fast[0] == float(rows[0][1:]) and fast.dtype == np.float64
+    for other in (["t1.5", "t10.25"], ["t0001.000", "x0002.000"], ["t0001.000", "t00020.00"], ["t0001.0a0"]):
+        assert _fixed_width_seconds(np.array(other)) is None
+    np.testing.assert_array_equal(behave.frame_seconds(np.array(["t1.5", "t10.25"]), Path("x.npz")), [1.5, 10.25])
