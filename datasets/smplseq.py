@@ -75,13 +75,15 @@ def smpl_sequence(
         extra["heading_canonicalized"] = 1
     if np.array_equal(G2, np.eye(3)) and not np.any(d2):  # nothing to move (floor already at 0)
         body_pos, body_quat, pose_f, trans_f = bodies.body_pos, bodies.body_quat, pose_w, trans_w
+    elif np.array_equal(G2, np.eye(3)):  # the floor shift alone: positions and transl move, nothing rotates
+        body_pos, body_quat = bodies.body_pos, bodies.body_quat
+        body_pos += d2  # in place: the FK output is ours (same bits as body_pos + d2, no 4 MB copy)
+        pos_o = pos_o + d2
+        pose_f, trans_f = pose_w, trans_w + d2  # no round trip of the root rotation
     else:
         body_pos, body_quat = rigid_transform(G2, d2, bodies.body_pos, bodies.body_quat)
         pos_o, quat_o = rigid_transform(G2, d2, pos_o, quat_o)
-        if np.array_equal(G2, np.eye(3)):  # the floor shift alone moves transl only (no root round trip)
-            pose_f, trans_f = pose_w, trans_w + d2
-        else:
-            pose_f, trans_f = transform_params(pose_w, trans_w, j0, G2, d2)
+        pose_f, trans_f = transform_params(pose_w, trans_w, j0, G2, d2)
     extra["skeleton_kind"] = skeleton_kind
     extra["smpl_model"] = model_type
     meta.extra = extra
