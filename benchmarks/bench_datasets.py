@@ -61,13 +61,17 @@ def _breakdown(T: int) -> list[dict]:
     pw, tw = body.transform_params(gt.pose, gt.trans, rest[0], RX_PLUS_90, np.zeros(3))
     hb = body.humanoid_bodies("smplh", pw, tw, rest, body_model=bm)
     q32 = hb.body_quat.astype(np.float32)
+    fast = R._numba_kernels()
     stages = {
         "params: axis change about J0 (body_models)": lambda: body.transform_params(gt.pose, gt.trans, rest[0],
                                                                                     RX_PLUS_90, np.zeros(3)),
         "FK + 52-body map (body_models)": lambda: body.humanoid_bodies("smplh", pw, tw, rest, body_model=bm),
         "quat normalize + sign continuity (compiled)": lambda: unit_continuous(q32),
         "quat normalize + sign continuity (numpy)": lambda: _continuous(R.quat_normalize(q32)),
+        "quat normalize + sign continuity from float64 (make_sequence)": lambda: fast.normalize_continuous_f32(
+            hb.body_quat),
         "angular velocity (rotations)": lambda: R.angular_velocity(q32, 30.0),
+        "angular velocity, atan2 as one numpy call (make_sequence)": lambda: fast.angular_velocity_split(q32, 30.0),
         "153 hinge angles from SMPL axis-angles (compiled)": lambda: assemble.hinge_angles_from_smpl(pw, "smplh"),
         "153 hinge angles from body rotations (.pt path)": lambda: assemble.hinge_angles(hb.body_quat),
     }
