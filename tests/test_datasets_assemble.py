@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from interprior.datasets.assemble import (
     euler_xyz,
     heading_transform,
@@ -123,3 +124,12 @@ def test_one_pass_track_kernels_give_the_same_bits_as_numpy():
     assert got.dtype == np.float32
     np.testing.assert_array_equal(got, ref)
     assert np.all(np.sum(got[1:] * got[:-1], axis=-1)[41:] >= 0)  # one hemisphere between consecutive frames
+
+
+def test_compiled_hinge_kernel_refuses_out_of_range_joints():
+    from interprior.geometry import _rotations_numba as K
+
+    with pytest.raises(IndexError):
+        K.smpl_to_euler_xyz(np.zeros((3, 22, 3)), np.arange(1, 52))
+    with pytest.raises(ValueError):
+        K.smpl_to_euler_xyz(np.zeros((3, 52)), np.arange(1, 52))

@@ -208,6 +208,11 @@ def smpl_to_euler_xyz(pose: np.ndarray, idx: np.ndarray, perm=(2, 0, 1), dtype=n
     pose = np.ascontiguousarray(pose, dtype=np.float64)
     idx = np.ascontiguousarray(idx, dtype=np.int64)
     perm = np.asarray(perm, dtype=np.int64)
+    if pose.ndim != 3 or pose.shape[2] != 3 or idx.ndim != 1 or sorted(perm.tolist()) != [0, 1, 2]:
+        raise ValueError(f"expected pose (T, J, 3), idx (K,) and a permutation of (0, 1, 2), got {pose.shape}, "
+                         f"{idx.shape}, {perm.tolist()}")
+    if idx.size and (idx.min() < 0 or idx.max() >= pose.shape[1]):  # the compiled loops do not bounds-check
+        raise IndexError(f"joint index out of range for a pose of {pose.shape[1]} joints")
     T, K = pose.shape[0], idx.shape[0]
     out = np.empty((T * K, 3), dtype=dtype)
     step = max(1, EULER_BLOCK // max(K, 1))  # frames per block
