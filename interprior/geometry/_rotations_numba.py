@@ -231,6 +231,11 @@ def smpl_to_euler_xyz(pose: np.ndarray, idx: np.ndarray, perm=(2, 0, 1), dtype=n
 
 
 # ----------------------------------------------------------------------------------- angular velocity, split
+def _check_last(a: np.ndarray, n: int) -> None:
+    if np.ndim(a) < 2 or np.shape(a)[-1] != n:
+        raise ValueError(f"expected a track (T, ..., {n}), got shape {np.shape(a)}")
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def _angvel_delta_kernel(q, out, nw):  # pragma: no cover - compiled
     """Pass 1 of :func:`angular_velocity_split`: per frame t >= 1 the vector part of ``q_t * q_{t-1}^-1``
@@ -278,6 +283,7 @@ def angular_velocity_split(q: np.ndarray, fps: float) -> np.ndarray:
     """:func:`angular_velocity` with the ``atan2`` taken out of the compiled loop as one numpy ufunc call (SIMD;
     numba calls libm per value): the same formulas and dtypes, only the atan2 implementation differs (an ulp).
     ``q`` (T, ..., 4) wxyz float32/float64 -> (T, ..., 3) rad/s, same dtype."""
+    _check_last(q, 4)
     flat = np.ascontiguousarray(q.reshape(q.shape[0], -1, 4))
     out = np.empty(flat.shape[:2] + (3,), dtype=flat.dtype)
     nw = np.ones((2,) + flat.shape[:2], dtype=flat.dtype)  # row 0 (frame 0) unused
@@ -306,6 +312,7 @@ def linear_velocity_kernel(p, fps, out):  # pragma: no cover - compiled
 def linear_velocity(p: np.ndarray, fps: float) -> np.ndarray:
     """``rotations.linear_velocity`` for a numpy track (T, ..., 3) in one pass (no difference/concatenate
     temporaries); the same float operations, so the same bits."""
+    _check_last(p, 3)
     flat = np.ascontiguousarray(p.reshape(p.shape[0], -1, 3))
     out = np.empty_like(flat)
     linear_velocity_kernel(flat, flat.dtype.type(fps), out)
@@ -338,6 +345,7 @@ def normalize_continuous_f32_kernel(q, out):  # pragma: no cover - compiled
 
 def normalize_continuous_f32(q: np.ndarray) -> np.ndarray:
     """``normalize_continuous(q.astype(np.float32))`` for a float64 track (T, ..., 4) in one pass."""
+    _check_last(q, 4)
     flat = np.ascontiguousarray(np.asarray(q, dtype=np.float64).reshape(q.shape[0], -1, 4))
     out = np.empty(flat.shape, dtype=np.float32)
     normalize_continuous_f32_kernel(flat, out)
