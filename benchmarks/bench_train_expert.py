@@ -1,21 +1,26 @@
 """Acceptance benchmark of Stage I (NOT run in CI): train the InterMimic+ expert on ONE converted real sequence.
 
-The real InterMimic fixture ``OMOMO_new/sub2_largetable_000.pt`` (153 frames, a person carrying a table) is
-converted with ``interprior.datasets.intermimic`` into a reference file, then the expert trains for ``--minutes``
-(default 60) on this machine's cores.  The untrained policy is measured first (full-reference evaluation of the
-initial weights + the first PPO iteration's rollout), the trained one at the end, and the table compares:
+By default the real InterMimic fixture ``OMOMO_retarget/sub2_largetable_000.pt`` (152 frames, a person carrying a
+table; InterMimic's own retarget to its simulation humanoid) is converted with ``interprior.datasets.intermimic``,
+given its CoACD asset, retargeted to the G1 with ``interprior.retarget`` (``--embodiment smplx_humanoid`` trains the
+humanoid on the conversion itself), then the expert trains for ``--minutes`` (default 55, the acceptance limit is
+60) on this machine's cores.  The untrained policy is measured first, the trained one at the end:
 
-* mean episode length (control steps) and tracking reward r_track per step under training conditions (RSI noise,
-  impulses, dynamics randomisation): first iteration (= untrained policy) vs the last 10% of iterations;
+* episode length (control steps) and r_track per step of the untrained, the trained and the zero-action policy on
+  one 192-step rollout under training conditions (RSI noise, impulses, dynamics randomisation, the same exploration
+  noise for all three): the acceptance rows;
+* the training log's first iteration vs its last 10 % (biased: the first iteration only sees short episodes);
 * full-reference evaluation (no noise, deterministic actions): success rate, tracked frames, E_h, E_o;
 * throughput: env-steps/s over the whole iteration, collection-only env-steps/s, PPO update seconds (the load
   average is recorded too: other jobs on the same 2 cores slow both down).
 
-Writes ``benchmarks/results/train_expert.json``, the learning curves PNG and the rollout render under the run
-folder.  Usage: ``python benchmarks/bench_train_expert.py [--minutes 60] [--envs 128] [--out runs/bench_expert]``.
-Settings that differ from Table B are printed (the learning rate: Table B's 2e-5 is tuned for 4,096 envs x 32 steps
-= 131k samples per iteration; with 128 envs on 2 cores a one-hour run makes ~1000x fewer samples than one
-InterMimic day, so fewer epochs and a larger step are used).
+Writes ``benchmarks/results/train_expert.json`` (or ``--results-name``), the learning curves PNG and the rollout render
+under the run folder.  Usage: ``python benchmarks/bench_train_expert.py [--minutes 55] [--envs 64] [--out DIR]
+[--sequence OMOMO_new/sub2_largetable_000.pt] [--embodiment smplx_humanoid] [--fixed-std] [--set JSON]``;
+``--set`` applies further ``ExpertConfig`` overrides (saved in the results).  Settings that differ from Table B /
+InterMimic are printed: Table B's lr 2e-5, 6 epochs and fixed std 0.055 are tuned for 4,096 envs x 32 steps = 131 k
+samples per iteration; 64 envs on 2 cores make ~2,000x fewer samples per hour than one InterMimic day, so the run
+uses residual actions, lr 5e-5, 2 epochs and a learned std starting at 0.3 (docs/training.md has the measurements).
 """
 
 from __future__ import annotations
@@ -72,7 +77,8 @@ def retarget_fixture(human_corpus: Path, out: Path) -> Path:
 
 def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = False) -> dict:
     """Episode length (control steps) and r_track per step of ``actor`` under training conditions (RSI noise,
-    impulses, dynamics randomisation, InterMimic's fixed exploration std), measured the same way for every policy:
+    impulses, dynamics randomisation, the run's initial exploration std ``cfg.ppo.init_std`` for every policy, so a
+    learned std does not count as progress), measured the same way for every policy:
     ``cfg.num_envs`` fresh envs stepped ``steps`` times, lengths of the episodes that ended.  ``zero``: the
     zero-action policy (residual mode: PD on the reference alone)."""
     import torch
@@ -81,8 +87,8 @@ def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = Fa
     _, venv, _ = build_expert_env(cfg, cfg.num_envs, seed=seed)
     gen = torch.Generator().manual_seed(seed)
     td = venv.get_observations()
-    lengths, track = [], []
-    run = torch.zeros(venv.num_envs)
+    lengths, track, returns = [], [], []
+    run, run_track = torch.zeros(venv.num_envs), torch.zeros(venv.num_envs)
     with torch.inference_mode():
         for _ in range(steps):
             mean = torch.zeros(venv.num_envs, venv.num_actions) if zero else actor(td["policy"]).float()
@@ -90,25 +96,30 @@ def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = Fa
             td, _, dones, extras = venv.step(a)
             run += 1
             track.append(float(extras["log"]["/reward/track"]))
+            run_track += extras["reward_terms"]["track"].float()
             done = dones.bool()
             lengths += run[done].tolist()
-            run[done] = 0
+            returns += run_track[done].tolist()
+            run[done], run_track[done] = 0, 0
     return {"episode_length": float(np.mean(lengths)) if lengths else float("nan"), "episodes": len(lengths),
-            "track": float(np.nanmean(track))}
+            "track": float(np.nanmean(track)),
+            "track_per_episode": float(np.mean(returns)) if returns else float("nan")}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--minutes", type=float, default=60.0)
-    ap.add_argument("--envs", type=int, default=128)
-    ap.add_argument("--lr", type=float, default=1e-4)
-    ap.add_argument("--epochs", type=int, default=3, help="PPO epochs per iteration (InterMimic: 6)")
+    ap.add_argument("--minutes", type=float, default=55.0)
+    ap.add_argument("--envs", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=5e-5)
+    ap.add_argument("--epochs", type=int, default=2, help="PPO epochs per iteration (InterMimic: 6)")
+    ap.add_argument("--init-std", type=float, default=0.3, help="initial action std (InterMimic: exp(-2.9) = 0.055)")
+    ap.add_argument("--fixed-std", action="store_true", help="keep the std fixed (InterMimic) instead of learning it")
     ap.add_argument("--action-mode", default="residual", choices=["absolute", "residual"],
                     help="PD targets absolute (paper) or reference-relative (fewer samples to a usable policy)")
     ap.add_argument("--residual-scale", type=float, default=0.5, help="rad per unit action in residual mode")
     ap.add_argument("--out", default=str(REPO / "runs" / "bench_expert"))
-    ap.add_argument("--sequence", default="OMOMO_new/sub2_largetable_000.pt")
-    ap.add_argument("--embodiment", default="smplx_humanoid", choices=["smplx_humanoid", "g1"],
+    ap.add_argument("--sequence", default="OMOMO_retarget/sub2_largetable_000.pt")
+    ap.add_argument("--embodiment", default="g1", choices=["smplx_humanoid", "g1"],
                     help="g1: the converted sequence is retargeted to the G1 (interprior.retarget) before training")
     ap.add_argument("--results-name", default=None, help="file name under benchmarks/results/")
     ap.add_argument("--set", default="{}", help="more ExpertConfig overrides as JSON, e.g. "
@@ -134,12 +145,14 @@ def main() -> None:
                                            "max_iterations": 100000, "max_minutes": args.minutes,
                                            "save_interval": 10, "action_mode": args.action_mode,
                                            "residual_scale": args.residual_scale,
-                                           "ppo": {"learning_rate": args.lr, "num_learning_epochs": args.epochs}})
+                                           "ppo": {"learning_rate": args.lr, "num_learning_epochs": args.epochs,
+                                                   "init_std": args.init_std, "learn_std": not args.fixed_std}})
     extra = json.loads(args.set)
     cfg = apply_overrides(cfg, extra, "--set")
     console.print(f"[bold]bench_train_expert[/]: {args.sequence}, {args.envs} envs, {args.minutes:g} min; "
                   f"changed from Table B / InterMimic: learning_rate {args.lr:g} (2e-5), epochs {args.epochs} (6), "
-                  f"action_mode {args.action_mode} (absolute); --set {extra}")
+                  f"action_mode {args.action_mode} (absolute), std {args.init_std:g} "
+                  f"{'fixed' if args.fixed_std else 'learned'} (0.055 fixed); --set {extra}")
     tr = ExpertTrainer(cfg, console=console)
     tr.save()  # iteration 0 = the untrained policy
     run_cfg = tr.cfg
@@ -163,6 +176,7 @@ def main() -> None:
     res = {
         "sequence": args.sequence, "embodiment": args.embodiment, "envs": args.envs, "minutes": wall / 60, "iterations": summary["iterations"],
         "env_steps": summary["env_steps"], "learning_rate": args.lr, "epochs": args.epochs,
+        "init_std": args.init_std, "learn_std": not args.fixed_std,
         "action_mode": args.action_mode, "residual_scale": args.residual_scale, "overrides": extra,
         "load_average_at_end": __import__("os").getloadavg()[0],
         "train_episode_length": {"untrained": first["episode_length"], "trained": mean(tail, "episode_length")},
@@ -182,6 +196,8 @@ def main() -> None:
     rows = [("episode length, same rollout for both (steps)", same_untrained["episode_length"],
              same_trained["episode_length"]),
             ("r_track per step, same rollout for both", same_untrained["track"], same_trained["track"]),
+            ("r_track summed over an episode, same rollout", same_untrained["track_per_episode"],
+             same_trained["track_per_episode"]),
             ("episode length (training log: 1st iteration vs last 10 %)", *res["train_episode_length"].values()),
             ("r_track per step (train conditions)", *res["train_track_reward"].values()),
             ("reward per step (train conditions)", *res["train_reward"].values()),

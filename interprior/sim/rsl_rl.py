@@ -51,4 +51,5 @@ class RslRlVecEnv(VecEnv):
         dones = (terminated | truncated).to(torch.long)
         log = {f"/reward/{k}": v.float().mean() for k, v in info["reward_terms"].items()}
         log.update({f"/termination/{k}": v.float().mean() for k, v in info["terminations"].items()})
-        return self._td(obs), rew, dones, {"time_outs": info["time_outs"], "log": log}
+        # "reward_terms": the per-env (N,) reward factors, for callers that score episodes (rsl_rl reads only the others)
+        return self._td(obs), rew, dones, {"time_outs": info["time_outs"], "log": log, "reward_terms": info["reward_terms"]}
