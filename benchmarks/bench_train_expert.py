@@ -14,8 +14,8 @@ humanoid on the conversion itself), then the expert trains for ``--minutes`` (de
 * throughput: env-steps/s over the whole iteration, collection-only env-steps/s, PPO update seconds (the load
   average is recorded too: other jobs on the same 2 cores slow both down).
 
-Writes ``benchmarks/results/train_expert.json`` (or ``--results-name``), the learning curves PNG and the rollout render
-under the run folder.  Usage: ``python benchmarks/bench_train_expert.py [--minutes 55] [--envs 64] [--out DIR]
+Writes ``benchmarks/results/train_expert.json`` (or ``--results-name``), the learning curves PNG and the rollout
+render under the run folder.  Usage: ``python benchmarks/bench_train_expert.py [--minutes 55] [--envs 64] [--out DIR]
 [--sequence OMOMO_new/sub2_largetable_000.pt] [--embodiment smplx_humanoid] [--fixed-std] [--set JSON]``;
 ``--set`` applies further ``ExpertConfig`` overrides (saved in the results).  Settings that differ from Table B /
 InterMimic are printed: Table B's lr 2e-5, 6 epochs and fixed std 0.055 are tuned for 4,096 envs x 32 steps = 131 k
@@ -174,7 +174,8 @@ def main() -> None:
 
     first = hist[0]
     res = {
-        "sequence": args.sequence, "embodiment": args.embodiment, "envs": args.envs, "minutes": wall / 60, "iterations": summary["iterations"],
+        "sequence": args.sequence, "embodiment": args.embodiment, "envs": args.envs, "minutes": wall / 60,
+        "iterations": summary["iterations"],
         "env_steps": summary["env_steps"], "learning_rate": args.lr, "epochs": args.epochs,
         "init_std": args.init_std, "learn_std": not args.fixed_std,
         "action_mode": args.action_mode, "residual_scale": args.residual_scale, "overrides": extra,

@@ -61,7 +61,7 @@ def test_scene_tables_and_contact_filtering(g1_scene, humanoid_scene):
         assert sc.num_bodies == b and m.nu == nu and len(sc.contact_adr) == b
         assert sc.config.control_dt == pytest.approx(1 / 30)
         assert m.opt.timestep == pytest.approx(1 / 60 if b == 39 else 1 / 120)
-        # grasping humanoid: elliptic friction cone, impratio 10 (scene.EMBODIMENT_SCENE_DEFAULTS); the G1 keeps the default
+        # grasping humanoid: elliptic friction cone, impratio 10 (scene.EMBODIMENT_SCENE_DEFAULTS); G1: MuJoCo's default
         assert (m.opt.cone, m.opt.impratio) == ((mujoco.mjtCone.mjCONE_PYRAMIDAL, 1.0) if b == 39
                                                 else (mujoco.mjtCone.mjCONE_ELLIPTIC, 10.0))
         robot = np.isin(m.geom_bodyid, sc.body_ids) & (m.geom_contype > 0)

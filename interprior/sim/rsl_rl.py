@@ -51,5 +51,6 @@ class RslRlVecEnv(VecEnv):
         dones = (terminated | truncated).to(torch.long)
         log = {f"/reward/{k}": v.float().mean() for k, v in info["reward_terms"].items()}
         log.update({f"/termination/{k}": v.float().mean() for k, v in info["terminations"].items()})
-        # "reward_terms": the per-env (N,) reward factors, for callers that score episodes (rsl_rl reads only the others)
-        return self._td(obs), rew, dones, {"time_outs": info["time_outs"], "log": log, "reward_terms": info["reward_terms"]}
+        # "reward_terms": the per-env (N,) reward factors, for callers that score episodes (rsl_rl reads the others)
+        extras = {"time_outs": info["time_outs"], "log": log, "reward_terms": info["reward_terms"]}
+        return self._td(obs), rew, dones, extras

@@ -230,10 +230,10 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
 #: humanoid steps at 1/120 s, 4 steps per 30 Hz control step.  The G1 (armature-derived gains) is stable at 1/60 s.
 #:
 #: Friction for grasping: MuJoCo's default pyramidal cone with ``impratio = 1`` makes friction soft, and a carried
-#: object creeps out of a grip that only touches it (PhysX friction does not creep).  The humanoid uses the elliptic
+#: object creeps out of a grip that only touches it.  The humanoid uses the elliptic
 #: cone with ``impratio = 10`` (MuJoCo's advice for grasping).  Measured on the real InterMimic table carry
 #: (``OMOMO_retarget/sub2_largetable_000``, PD on the reference, 32 noise-free starts): mean episode 30.2 steps
-#: (pyramidal) -> 38.7 (elliptic, 10; 100 was unstable: 21.7), r_track over the first 10 steps 0.24 -> 0.31.
+#: (pyramidal) -> 38.7 (elliptic, 10; 100 was unstable: 21.7), r_track over the first 10 steps 0.21 -> 0.31.
 EMBODIMENT_SCENE_DEFAULTS: dict[str, SceneConfig] = {
     "smplx_humanoid": SceneConfig(timestep=1.0 / 120.0, substeps=4, cone="elliptic", impratio=10.0),
     "g1": SceneConfig(),
