@@ -12,6 +12,37 @@ import numba
 import numpy as np
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _delta_quat(q, t, m):  # pragma: no cover - compiled
+    """``q[t, m] * conj(q[t - 1, m])`` (wxyz) of a track ``q`` (T, M, 4), in the hemisphere w >= 0."""
+    w1, x1, y1, z1 = q[t, m, 0], q[t, m, 1], q[t, m, 2], q[t, m, 3]
+    w0, x0, y0, z0 = q[t - 1, m, 0], -q[t - 1, m, 1], -q[t - 1, m, 2], -q[t - 1, m, 3]
+    w = w1 * w0 - x1 * x0 - y1 * y0 - z1 * z0
+    x = w1 * x0 + x1 * w0 + y1 * z0 - z1 * y0
+    y = w1 * y0 - x1 * z0 + y1 * w0 + z1 * x0
+    z = w1 * z0 + x1 * y0 - y1 * x0 + z1 * w0
+    if w < 0.0:
+        return -w, -x, -y, -z
+    return w, x, y, z
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _log_scale(n, w, theta, fps):  # pragma: no cover - compiled
+    """Factor taking the vector part (norm ``n``) of a unit quaternion with scalar ``w`` and half angle
+    ``theta = atan2(n, w)`` to its rotation vector times ``fps`` (small rotations: ``2 / w``)."""
+    s = 2.0 / max(w, 1e-12) if n < 1e-7 else 2.0 * theta / n
+    return s * fps
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _first_frame_copies_second(out):  # pragma: no cover - compiled
+    """Backward differences leave frame 0 undefined: it copies frame 1 (zeros for a one-frame track)."""
+    if out.shape[0] > 1:
+        out[0] = out[1]
+    else:
+        out[:] = 0.0
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def angular_velocity_kernel(q, fps, out):  # pragma: no cover - compiled
     """World angular velocity (rad/s) of quaternion tracks ``q`` (T, M, 4) wxyz at ``fps`` into ``out`` (T, M, 3).
@@ -21,28 +52,13 @@ def angular_velocity_kernel(q, fps, out):  # pragma: no cover - compiled
     T, M = q.shape[0], q.shape[1]
     for t in range(1, T):
         for m in range(M):
-            w1, x1, y1, z1 = q[t, m, 0], q[t, m, 1], q[t, m, 2], q[t, m, 3]
-            w0, x0, y0, z0 = q[t - 1, m, 0], -q[t - 1, m, 1], -q[t - 1, m, 2], -q[t - 1, m, 3]
-            # dq = q1 * conj(q0)
-            w = w1 * w0 - x1 * x0 - y1 * y0 - z1 * z0
-            x = w1 * x0 + x1 * w0 + y1 * z0 - z1 * y0
-            y = w1 * y0 - x1 * z0 + y1 * w0 + z1 * x0
-            z = w1 * z0 + x1 * y0 - y1 * x0 + z1 * w0
-            if w < 0.0:
-                w, x, y, z = -w, -x, -y, -z
+            w, x, y, z = _delta_quat(q, t, m)
             n = math.sqrt(x * x + y * y + z * z)
-            if n < 1e-7:
-                s = 2.0 / max(w, 1e-12)
-            else:
-                s = 2.0 * math.atan2(n, w) / n
-            s *= fps
+            s = _log_scale(n, w, math.atan2(n, w), fps)
             out[t, m, 0] = x * s
             out[t, m, 1] = y * s
             out[t, m, 2] = z * s
-    if T > 1:
-        out[0] = out[1]
-    else:
-        out[:] = 0.0
+    _first_frame_copies_second(out)
 
 
 def angular_velocity(q: np.ndarray, fps: float) -> np.ndarray:
@@ -74,6 +90,25 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out.reshape(a.shape)
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _continuous_step(w, x, y, z, t, m, sign, out):  # pragma: no cover - compiled
+    """Write quaternion (w, x, y, z) of frame ``t``, track ``m`` into ``out`` (T, M, 4) normalised (norms below
+    1e-8 left alone, as ``rotations._EPS``) and sign-flipped by the running ``sign[m]``, which flips whenever its
+    dot with the previous output (= the previous input's direction) is negative.  Arithmetic in w's dtype."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if n > 1e-8:
+        w, x, y, z = w / n, x / n, y / n, z / n
+    if t > 0 and sign[m] * (w * out[t - 1, m, 0] + x * out[t - 1, m, 1] + y * out[t - 1, m, 2]
+                            + z * out[t - 1, m, 3]) < 0.0:
+        sign[m] = -sign[m]
+    if sign[m] < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    out[t, m, 0] = w
+    out[t, m, 1] = x
+    out[t, m, 2] = y
+    out[t, m, 3] = z
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def normalize_continuous_kernel(q, out):  # pragma: no cover - compiled
     """Unit, sign-continuous quaternion tracks: ``q`` (T, M, 4) wxyz -> ``out`` (T, M, 4).
@@ -86,19 +121,7 @@ def normalize_continuous_kernel(q, out):  # pragma: no cover - compiled
     sign = np.ones(M, dtype=q.dtype)
     for t in range(T):
         for m in range(M):
-            w, x, y, z = q[t, m, 0], q[t, m, 1], q[t, m, 2], q[t, m, 3]
-            n = math.sqrt(w * w + x * x + y * y + z * z)
-            if n > 1e-8:  # rotations._EPS: shorter ones are left as they are
-                w, x, y, z = w / n, x / n, y / n, z / n
-            if t > 0 and sign[m] * (w * out[t - 1, m, 0] + x * out[t - 1, m, 1] + y * out[t - 1, m, 2]
-                                    + z * out[t - 1, m, 3]) < 0.0:  # = dot with the previous input's direction
-                sign[m] = -sign[m]
-            if sign[m] < 0.0:
-                w, x, y, z = -w, -x, -y, -z
-            out[t, m, 0] = w
-            out[t, m, 1] = x
-            out[t, m, 2] = y
-            out[t, m, 3] = z
+            _continuous_step(q[t, m, 0], q[t, m, 1], q[t, m, 2], q[t, m, 3], t, m, sign, out)
 
 
 def normalize_continuous(q: np.ndarray) -> np.ndarray:
@@ -109,17 +132,22 @@ def normalize_continuous(q: np.ndarray) -> np.ndarray:
     return out.reshape(q.shape)
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _exp_quat(ax, ay, az):  # pragma: no cover - compiled
+    """Unit quaternion (w, x, y, z) of the rotation vector (ax, ay, az) rad (the exp map)."""
+    angle = math.sqrt(ax * ax + ay * ay + az * az)
+    half = 0.5 * angle
+    k = 0.5 * (math.sin(half) / half if half != 0.0 else 1.0)
+    return math.cos(half), ax * k, ay * k, az * k
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def axis_angle_to_euler_xyz_kernel(aa, out):  # pragma: no cover - compiled
     """Intrinsic XYZ Euler angles (rad, ``R = Rx(a) Ry(b) Rz(c)``) of axis-angle rotations ``aa`` (N, 3) into
     ``out`` (N, 3): the exponential map of ``rotations.axis_angle_to_quat`` followed by the closed form of
     ``interprior.datasets.assemble.euler_xyz`` (gimbal lock: all of it in a, c = 0), in one pass."""
     for i in range(aa.shape[0]):
-        ax, ay, az = aa[i, 0], aa[i, 1], aa[i, 2]
-        angle = math.sqrt(ax * ax + ay * ay + az * az)
-        half = 0.5 * angle
-        k = 0.5 * (math.sin(half) / half if half != 0.0 else 1.0)
-        w, x, y, z = math.cos(half), ax * k, ay * k, az * k
+        w, x, y, z = _exp_quat(aa[i, 0], aa[i, 1], aa[i, 2])
         s = 2.0 * (x * z + w * y)
         s = min(1.0, max(-1.0, s))
         b = math.asin(s)
@@ -149,14 +177,6 @@ def axis_angle_to_euler_xyz(aa: np.ndarray) -> np.ndarray:
 # inverse trig functions are formed in one compiled pass, the inverse functions run as numpy ufuncs on contiguous
 # rows, and the rare gimbal-locked rotations are redone by the scalar formula.  Same formulas as
 # ``axis_angle_to_euler_xyz_kernel``; only libm vs numpy's asin/atan2 differ (a few float64 ulp).
-@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
-def _exp_quat(ax, ay, az):  # pragma: no cover - compiled
-    angle = math.sqrt(ax * ax + ay * ay + az * az)
-    half = 0.5 * angle
-    k = 0.5 * (math.sin(half) / half if half != 0.0 else 1.0)
-    return math.cos(half), ax * k, ay * k, az * k
-
-
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def smpl_euler_args_kernel(pose, idx, perm, args):  # pragma: no cover - compiled
     """For SMPL axis-angles ``pose`` (T, J, 3) rad: the rotation of joint ``idx[k]`` with its components taken in
@@ -243,14 +263,7 @@ def _angvel_delta_kernel(q, out, nw):  # pragma: no cover - compiled
     T, M = q.shape[0], q.shape[1]
     for t in range(1, T):
         for m in range(M):
-            w1, x1, y1, z1 = q[t, m, 0], q[t, m, 1], q[t, m, 2], q[t, m, 3]
-            w0, x0, y0, z0 = q[t - 1, m, 0], -q[t - 1, m, 1], -q[t - 1, m, 2], -q[t - 1, m, 3]
-            w = w1 * w0 - x1 * x0 - y1 * y0 - z1 * z0
-            x = w1 * x0 + x1 * w0 + y1 * z0 - z1 * y0
-            y = w1 * y0 - x1 * z0 + y1 * w0 + z1 * x0
-            z = w1 * z0 + x1 * y0 - y1 * x0 + z1 * w0
-            if w < 0.0:
-                w, x, y, z = -w, -x, -y, -z
+            w, x, y, z = _delta_quat(q, t, m)
             out[t, m, 0] = x
             out[t, m, 1] = y
             out[t, m, 2] = z
@@ -264,19 +277,11 @@ def _angvel_scale_kernel(nw, theta, fps, out):  # pragma: no cover - compiled
     T, M = out.shape[0], out.shape[1]
     for t in range(1, T):
         for m in range(M):
-            n, w = nw[0, t, m], nw[1, t, m]
-            if n < 1e-7:
-                s = 2.0 / max(w, 1e-12)
-            else:
-                s = 2.0 * theta[t, m] / n
-            s *= fps
+            s = _log_scale(nw[0, t, m], nw[1, t, m], theta[t, m], fps)
             out[t, m, 0] = out[t, m, 0] * s
             out[t, m, 1] = out[t, m, 1] * s
             out[t, m, 2] = out[t, m, 2] * s
-    if T > 1:
-        out[0] = out[1]
-    else:
-        out[:] = 0.0
+    _first_frame_copies_second(out)
 
 
 def angular_velocity_split(q: np.ndarray, fps: float) -> np.ndarray:
@@ -303,10 +308,7 @@ def linear_velocity_kernel(p, fps, out):  # pragma: no cover - compiled
         for m in range(M):
             for k in range(3):
                 out[t, m, k] = (p[t, m, k] - p[t - 1, m, k]) * fps
-    if T > 1:
-        out[0] = out[1]
-    else:
-        out[:] = 0.0
+    _first_frame_copies_second(out)
 
 
 def linear_velocity(p: np.ndarray, fps: float) -> np.ndarray:
@@ -327,20 +329,8 @@ def normalize_continuous_f32_kernel(q, out):  # pragma: no cover - compiled
     sign = np.ones(M, dtype=np.float32)
     for t in range(T):
         for m in range(M):
-            w, x = np.float32(q[t, m, 0]), np.float32(q[t, m, 1])
-            y, z = np.float32(q[t, m, 2]), np.float32(q[t, m, 3])
-            n = math.sqrt(w * w + x * x + y * y + z * z)
-            if n > 1e-8:
-                w, x, y, z = w / n, x / n, y / n, z / n
-            if t > 0 and sign[m] * (w * out[t - 1, m, 0] + x * out[t - 1, m, 1] + y * out[t - 1, m, 2]
-                                    + z * out[t - 1, m, 3]) < 0.0:
-                sign[m] = -sign[m]
-            if sign[m] < 0.0:
-                w, x, y, z = -w, -x, -y, -z
-            out[t, m, 0] = w
-            out[t, m, 1] = x
-            out[t, m, 2] = y
-            out[t, m, 3] = z
+            _continuous_step(np.float32(q[t, m, 0]), np.float32(q[t, m, 1]), np.float32(q[t, m, 2]),
+                             np.float32(q[t, m, 3]), t, m, sign, out)
 
 
 def normalize_continuous_f32(q: np.ndarray) -> np.ndarray:
