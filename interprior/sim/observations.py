@@ -170,6 +170,18 @@ def state_arrays(state: HoiState) -> tuple[np.ndarray, ...] | None:
     return tuple(out)
 
 
+def fused_state_pair(sim: HoiState, ref: HoiState):
+    """``(kernels, sim arrays, ref arrays)`` for a fused kernel over a simulated and a reference state of one batch
+    shape (N,) (see :func:`state_arrays`), or None where the fused kernels do not apply (no numba, other leading
+    dims, broadcasting or mismatched states, non-float32 / GPU / grad tensors): the caller runs its torch code."""
+    k = fused_kernels() if sim.obj_pos.ndim == 2 else None
+    sa = state_arrays(sim) if k is not None else None
+    ra = state_arrays(ref) if sa is not None else None
+    if ra is None or ra[0].shape != sa[0].shape:
+        return None
+    return k, sa, ra
+
+
 def observation_vector(state: HoiState, fused: bool = True) -> torch.Tensor:
     """Flat x_t ``(N, observation_size(B))`` of world-frame states with leading dim (N,), :data:`OBS_LAYOUT` order.
 

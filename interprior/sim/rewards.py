@@ -46,10 +46,9 @@ def tracking_errors(sim: HoiState, ref: HoiState, fused: bool = True) -> dict[st
     ``fused``: one numba pass (:func:`interprior.sim._fused_numba.tracking_kernel`) where it applies (float32 CPU
     tensors without grad, one leading dim, numba); else, and as the reference, the torch code below (tested equal).
     """
-    if fused and sim.obj_pos.ndim == 2:
-        out = _fused_tracking_errors(sim, ref)
-        if out is not None:
-            return out
+    out = _fused_tracking_errors(sim, ref) if fused else None
+    if out is not None:
+        return out
     dp = vec_norm(sim.body_pos - ref.body_pos)
     return {
         "body_pos": (dp**2).mean(-1),
@@ -64,13 +63,12 @@ def tracking_errors(sim: HoiState, ref: HoiState, fused: bool = True) -> dict[st
 
 
 def _fused_tracking_errors(sim: HoiState, ref: HoiState) -> dict[str, torch.Tensor] | None:
-    from interprior.sim.observations import fused_kernels, state_arrays
+    from interprior.sim.observations import fused_state_pair
 
-    k = fused_kernels()
-    sa = state_arrays(sim) if k is not None else None
-    ra = state_arrays(ref) if sa is not None else None
-    if ra is None or ra[0].shape != sa[0].shape:  # broadcasting (or mismatched) states: the torch code
+    pair = fused_state_pair(sim, ref)
+    if pair is None:
         return None
+    k, sa, ra = pair
     out = torch.empty(len(k.TRACK_KEYS), sa[0].shape[0], dtype=torch.float32)
     k.tracking_kernel(*sa, *ra, out.numpy())
     return dict(zip(k.TRACK_KEYS, out, strict=True))

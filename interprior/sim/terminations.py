@@ -41,13 +41,12 @@ def missing_hand_contact(sim_contact: torch.Tensor, ref_contact_labels: torch.Te
 def _fused_errors(sim: HoiState, ref: HoiState, key_body_mask: torch.Tensor) -> torch.Tensor | None:
     """(4, N) key-body error, object error, mean |D_sim|, mean |D_ref| from one numba pass
     (:func:`interprior.sim._fused_numba.termination_kernel`), or None where it does not apply."""
-    from interprior.sim.observations import fused_kernels, state_arrays
+    from interprior.sim.observations import fused_state_pair
 
-    k = fused_kernels() if sim.obj_pos.ndim == 2 else None
-    sa = state_arrays(sim) if k is not None else None
-    ra = state_arrays(ref) if sa is not None else None
-    if ra is None or ra[0].shape != sa[0].shape or key_body_mask.shape != (sa[0].shape[1],):
+    pair = fused_state_pair(sim, ref)
+    if pair is None or key_body_mask.shape != (pair[1][0].shape[1],):
         return None
+    k, sa, ra = pair
     out = torch.empty(4, sa[0].shape[0], dtype=torch.float32)
     k.termination_kernel(*sa, *ra, key_body_mask.to(torch.float32).contiguous().numpy(), out.numpy())
     return out
