@@ -49,6 +49,9 @@ class Backend(abc.ABC):
     def apply_dynamics(self, params: dict) -> None:  # pragma: no cover - backends override when supported
         raise NotImplementedError(f"{type(self).__name__} does not randomise dynamics")
 
+    def apply_object_variants(self, variant: np.ndarray) -> None:  # pragma: no cover - backends override
+        raise NotImplementedError(f"{type(self).__name__} does not randomise object shapes")
+
     # -- derived ----------------------------------------------------------------------------------------
     def body_velocities(self, f: dict | None = None):
         """(lin (N, nbody, 3) m/s at body origins, ang (N, nbody, 3) rad/s), world frame, from ``cvel``."""
@@ -81,6 +84,12 @@ class MujocoCBackend(Backend):
         self.batch = Batch(self.model, self.num_envs, nthread=nthread, persistent=True)
         self.views = {k: self.batch.bind(k) for k in self.FIELDS}
         self.batch.reset()
+        ob = scene.object_body_id
+        # per-simulation object mass properties before dynamics randomisation (apply_object_variants changes them)
+        self._obj_base = None if ob < 0 else {
+            "mass": np.full(self.num_envs, self.model.body_mass[ob]),
+            "inertia": np.tile(self.model.body_inertia[ob], (self.num_envs, 1)),
+            "ipos": np.tile(self.model.body_ipos[ob], (self.num_envs, 1))}
 
     def set_state(self, ids, qpos, qvel) -> None:
         ids = np.asarray(ids, dtype=np.int64)
@@ -113,14 +122,14 @@ class MujocoCBackend(Backend):
         """
         p = {k: np.asarray(v.cpu() if hasattr(v, "cpu") else v, dtype=np.float64) for k, v in params.items()}
         m, sc, b = self.model, self.scene, self.batch
-        ob, root = sc.object_body_id, sc.body_ids[0]
+        ob, root, base = sc.object_body_id, sc.body_ids[0], self._obj_base
         if ob >= 0 and ("obj_mass_scale" in p or "obj_inertia_scale" in p):
             mass, inertia = b.expand("body_mass"), b.expand("body_inertia")
             ms = p.get("obj_mass_scale", np.ones(self.num_envs))
-            mass[:, ob] = m.body_mass[ob] * ms
-            inertia[:, ob] = m.body_inertia[ob] * (ms * p.get("obj_inertia_scale", np.ones(self.num_envs)))[:, None]
+            mass[:, ob] = base["mass"] * ms
+            inertia[:, ob] = base["inertia"] * (ms * p.get("obj_inertia_scale", np.ones(self.num_envs)))[:, None]
         if ob >= 0 and "obj_com_offset" in p:
-            b.expand("body_ipos")[:, ob] = m.body_ipos[ob] + p["obj_com_offset"]
+            b.expand("body_ipos")[:, ob] = base["ipos"] + p["obj_com_offset"]
         if "base_mass_offset" in p:
             b.expand("body_mass")[:, root] = m.body_mass[root] + p["base_mass_offset"]
         if "base_com_offset" in p:
@@ -136,6 +145,33 @@ class MujocoCBackend(Backend):
         if "kd_scale" in p:
             bi = b.expand("actuator_biasprm")
             bi[:, :, 2] = m.actuator_biasprm[:, 2] * p["kd_scale"][:, None]
+        b.set_const()
+
+    def apply_object_variants(self, variant: np.ndarray) -> None:
+        """Give simulation i object shape ``variant[i]`` of ``scene.variants``: only that shape's geoms collide
+        (and render), and the object body takes its mass, centre of mass and inertia.  Call before
+        :meth:`apply_dynamics`, whose object factors then apply to each simulation's own shape."""
+        from interprior.sim.scene import FLOOR_BIT, OBJECT_BIT, ROBOT_BIT
+
+        v, b, m = self.scene.variants, self.batch, self.model
+        if v is None:
+            raise ValueError("the scene has no object variants (build it with shapes=ShapeRandomization(count>0))")
+        variant = np.asarray(variant, dtype=np.int64)
+        if variant.shape != (self.num_envs,) or variant.min() < 0 or variant.max() >= v.count:
+            raise ValueError(f"variant must be ({self.num_envs},) ints in [0, {v.count}), got {variant.shape}")
+        ct, ca, rgba = b.expand("geom_contype"), b.expand("geom_conaffinity"), b.expand("geom_rgba")
+        alpha = float(m.geom_rgba[v.geom_ids[0], 3].max())  # shape 0's opacity (the variants compile invisible)
+        for k, gids in enumerate(v.geom_ids):
+            on = (variant == k)[:, None]
+            ct[:, gids] = np.where(on, OBJECT_BIT, 0)
+            ca[:, gids] = np.where(on, ROBOT_BIT | FLOOR_BIT, 0)
+            rgba[:, gids, 3] = np.where(on, alpha, 0.0)
+        ob = self.scene.object_body_id
+        self._obj_base = {"mass": v.mass[variant], "inertia": v.inertia[variant], "ipos": v.ipos[variant]}
+        b.expand("body_mass")[:, ob] = self._obj_base["mass"]
+        b.expand("body_inertia")[:, ob] = self._obj_base["inertia"]
+        b.expand("body_ipos")[:, ob] = self._obj_base["ipos"]
+        b.expand("body_iquat")[:, ob] = v.iquat[variant]
         b.set_const()
 
 

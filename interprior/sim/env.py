@@ -30,6 +30,7 @@ from interprior.sim import goals as G
 from interprior.sim import rewards as RW
 from interprior.sim.backend import make_backend
 from interprior.sim.control import ActionMap
+from interprior.sim.object_variants import assign_variants, floor_lift
 from interprior.sim.observations import observation_vector
 from interprior.sim.perturbations import (
     DynamicsRandomization,
@@ -155,6 +156,11 @@ class HoiVecEnv:
         self.masks = G.sample_masks(n, len(cfg.short_offsets) + 1, scene.num_bodies, cfg.mask, self.gen)
         self.missing = torch.zeros(n, dtype=torch.long)
         self._act_dof = scene.actuator_dof_adr
+        self.variant = None  # (N,) object shape per env (scene.variants, shape randomisation)
+        if scene.variants is not None:
+            self.variant = assign_variants(n, scene.variants.count, self.gen)
+            self.backend.apply_object_variants(self.variant.numpy())
+            self._variant_sdf = scene.variants.sdf.to("cpu")
         if cfg.dynamics is not None:
             self.backend.apply_dynamics(sample_dynamics(n, cfg.dynamics, self.gen))
         self._obs: dict[str, torch.Tensor] | None = None
@@ -166,7 +172,8 @@ class HoiVecEnv:
         self._fused_read = None  # one-pass numba state read (C backend, object in the scene; read_state's default)
         from interprior.sim.observations import fused_kernels
 
-        if fused_kernels() is not None and scene.object_body_id >= 0 and (scene.sdf is None or not scene.sdf.batched):
+        if fused_kernels() is not None and scene.object_body_id >= 0 and (scene.sdf is None or not scene.sdf.batched) \
+                and self.variant is None:
             try:
                 from interprior.sim._fused_state import FusedStateReader
             except Exception as exc:  # pragma: no cover - e.g. no writable numba cache location
@@ -226,7 +233,9 @@ class HoiVecEnv:
             st.obj_pos, st.obj_quat, st.obj_lin_vel, st.obj_ang_vel = xpos[:, nb], xquat[:, nb], lin[:, nb], ang[:, nb]
             if sc.contact_adr is not None:
                 st.contact = (tt(f["sensordata"], sc.contact_adr) > 0).float()
-            if sc.sdf is not None:
+            if self.variant is not None:
+                st = interaction_from_sdf(st, self._variant_sdf, self.variant)
+            elif sc.sdf is not None:
                 st = interaction_from_sdf(st, self._sdf)
         return st
 
@@ -250,6 +259,10 @@ class HoiVecEnv:
         self.masks = G.reset_masks(self.masks, ids, self.cfg.mask, self.gen)
         qpos, qvel = noisy_reset_state(self.lib, self.scene, self.lib.global_index(seq, frame), self.cfg.reset_noise,
                                        self.gen)
+        if self.variant is not None:  # a scaled shape starts resting where the original would (no floor overlap)
+            oa = self.scene.object_qpos_adr
+            qpos[:, oa + 2] += floor_lift(self.scene.variants.support, self.variant[ids].numpy(), qpos[:, oa:oa + 3],
+                                          qpos[:, oa + 3:oa + 7])
         self.backend.set_state(ids.numpy(), qpos, qvel)
 
     def _goal_frames(self, ids=slice(None)) -> tuple[torch.Tensor, torch.Tensor]:

@@ -57,8 +57,6 @@ class MeshObject:
                    if mass_ok else None, sdf=sdf)
 
     def add_to_spec(self, spec, body_name: str, cfg, pos=(1.0, 0.0, 0.5)):
-        import mujoco
-
         body = spec.worldbody.add_body(name=body_name, pos=list(pos))
         body.add_freejoint(name=f"{body_name}_root")
         if self.hulls:
@@ -69,22 +67,45 @@ class MeshObject:
             body.ipos = self.com.tolist()
             body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],
                                 inertia[1, 2]]
-            for i, h in enumerate(self.hulls):
-                mesh = spec.add_mesh(name=f"{body_name}_hull{i:03d}")
-                mesh.uservert = h.reshape(-1).tolist()
-                g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, density=0.0)
-                g.friction = [cfg.object_friction, 0.005, 0.0001]
-            return body
-        v = np.asarray(self.vertices, dtype=np.float64)
-        if len(v) > self.max_hull_vertices:  # only the hull matters for collision: thin the point set
-            v = v[np.linspace(0, len(v) - 1, self.max_hull_vertices).astype(int)]
-            extreme = np.unique(np.concatenate([v.argmin(0), v.argmax(0)]))
-            v = np.concatenate([v, np.asarray(self.vertices)[extreme]])
-        mesh = spec.add_mesh(name=f"{body_name}_mesh")
-        mesh.uservert = v.reshape(-1).tolist()
-        g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, density=cfg.object_density)
-        g.friction = [cfg.object_friction, 0.005, 0.0001]
+        self.add_geoms(spec, body, cfg, prefix=f"{body_name}_")
         return body
+
+    def add_geoms(self, spec, body, cfg, prefix: str) -> list:
+        """Add the collision geoms (and their meshes, named ``<prefix>hull<i>`` / ``<prefix>mesh``) to ``body``;
+        returns them.  Hull geoms carry no density (the body's explicit inertial holds the mass); the bare-mesh
+        geom has ``cfg.object_density``."""
+        import mujoco
+
+        geoms = []
+        if self.hulls:
+            for i, h in enumerate(self.hulls):
+                mesh = spec.add_mesh(name=f"{prefix}hull{i:03d}")
+                mesh.uservert = h.reshape(-1).tolist()
+                g = body.add_geom(name=f"{prefix}hull{i:03d}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
+                                  density=0.0)
+                g.friction = [cfg.object_friction, 0.005, 0.0001]
+                geoms.append(g)
+            return geoms
+        v = self.collision_vertices()
+        mesh = spec.add_mesh(name=f"{prefix}mesh")
+        mesh.uservert = v.reshape(-1).tolist()
+        g = body.add_geom(name=f"{prefix}mesh", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
+                          density=cfg.object_density)
+        g.friction = [cfg.object_friction, 0.005, 0.0001]
+        return [g]
+
+    def collision_vertices(self) -> np.ndarray:
+        """(V, 3) m object frame: the points MuJoCo builds its convex collision shapes from (hull vertices, or the
+        mesh vertices thinned to ``max_hull_vertices`` keeping each axis' extremes)."""
+        if self.hulls:
+            return np.concatenate([np.asarray(h, dtype=np.float64).reshape(-1, 3) for h in self.hulls])
+        full = np.asarray(self.vertices, dtype=np.float64)
+        if len(full) <= self.max_hull_vertices:
+            return full
+        # only the hull matters for collision: thin the point set, keeping the extremes along each axis
+        thin = full[np.linspace(0, len(full) - 1, self.max_hull_vertices).astype(int)]
+        extreme = np.unique(np.concatenate([full.argmin(0), full.argmax(0)]))
+        return np.concatenate([thin, full[extreme]])
 
     def sdf_grid(self, resolution: int = 40, pad: float = 0.1) -> SdfGrid:
         """The stored grid, else signed distance (m, negative inside; libigl fast winding number sign) on a padded

@@ -41,12 +41,15 @@ class ResetNoise:
     obj_rot: float = 0.05
 
 
-def interaction_from_sdf(state: HoiState, sdf) -> HoiState:
+def interaction_from_sdf(state: HoiState, sdf, object_index: torch.Tensor | None = None) -> HoiState:
     """Fill ``body_obj_vec`` (world, m) and ``body_obj_dist`` (m) of ``state`` (any leading dims) from an object-frame
-    SDF grid: body origins are moved into the object frame, queried, and the nearest vectors rotated back."""
+    SDF grid: body origins are moved into the object frame, queried, and the nearest vectors rotated back.
+    ``object_index``: with a stacked grid (K objects), each state's object (state's leading shape, int64)."""
     oq = state.obj_quat.unsqueeze(-2)
     local = R.quat_rotate_inverse(oq, state.body_pos - state.obj_pos.unsqueeze(-2))
-    dist, vec = query_sdf(sdf, local)
+    if object_index is not None:
+        object_index = torch.as_tensor(object_index).unsqueeze(-1).expand(local.shape[:-1])
+    dist, vec = query_sdf(sdf, local, object_index)
     state.body_obj_dist = dist.to(state.body_pos.dtype)
     state.body_obj_vec = R.quat_rotate(oq, vec.to(state.body_pos.dtype))
     return state

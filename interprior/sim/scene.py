@@ -95,6 +95,7 @@ class Scene:
     sdf: SdfGrid | None = None
     object_name: str = ""
     meta: dict = field(default_factory=dict)
+    variants: object | None = None  # interprior.sim.object_variants.ObjectVariants (shape randomisation) or None
 
     @property
     def num_bodies(self) -> int:
@@ -125,13 +126,20 @@ def add_floor(spec, cfg: SceneConfig) -> None:
 
 def add_box_object(spec, box: BoxObject, cfg: SceneConfig, pos=(1.0, 0.0, 0.5)):
     """A free box body named ``object`` with density ``cfg.object_density``."""
-    import mujoco
-
     body = spec.worldbody.add_body(name=OBJECT_BODY, pos=list(pos))
     body.add_freejoint(name="object_root")
-    g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(box.half_extents), density=cfg.object_density)
-    g.friction = [cfg.object_friction, 0.005, 0.0001]
+    add_box_geoms(spec, body, box, cfg, prefix=f"{OBJECT_BODY}_")
     return body
+
+
+def add_box_geoms(spec, body, box: BoxObject, cfg: SceneConfig, prefix: str) -> list:
+    """The box's one collision geom ``<prefix>box`` (density ``cfg.object_density``) on ``body``."""
+    import mujoco
+
+    g = body.add_geom(name=f"{prefix}box", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(box.half_extents),
+                      density=cfg.object_density)
+    g.friction = [cfg.object_friction, 0.005, 0.0001]
+    return [g]
 
 
 def _set_object_bits(spec) -> None:
@@ -140,7 +148,7 @@ def _set_object_bits(spec) -> None:
 
 
 def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = SceneConfig(), sdf: SdfGrid | None = None,
-                meta: dict | None = None) -> Scene:
+                meta: dict | None = None, shapes=None) -> Scene:
     """Build and compile the scene.
 
     Args:
@@ -152,6 +160,9 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
         ``interprior.assets_pipeline.add_object_body(spec, asset, name="object", density, friction)``), or None
         (no object: tests of the robot alone).
       sdf: the object's SDF grid (object frame); a box computes its own exact grid when None.
+      shapes: an :class:`interprior.sim.object_variants.ShapeRandomization` with ``count > 0`` adds that many
+        scaled variants of a box or mesh object to the object body (``Scene.variants``; one active per
+        simulation once the env assigns them).
     """
     import mujoco
 
@@ -187,6 +198,11 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
             sdf = obj.load_sdf()
         name = getattr(obj, "object_id", getattr(obj, "name", "object"))
     has_obj = obj is not None
+    added = None
+    if has_obj and shapes is not None and shapes.count > 0:
+        from interprior.sim import object_variants as OV
+
+        added = OV.add_object_variants(spec, obj, cfg, shapes, OBJECT_BODY)
     if has_obj:
         _set_object_bits(spec)
         if cfg.contact_sensors:
@@ -203,6 +219,10 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
     for k in list(spec.keys):
         spec.delete(k)
     model = spec.compile()
+    if added:  # the variants compile colliding (MuJoCo's bounds need it), then start disabled: shape 0 is the model's
+        for names in added[1][1:]:
+            ids = [model.geom(n).id for n in names]
+            model.geom_contype[ids], model.geom_conaffinity[ids], model.geom_rgba[ids, 3] = 0, 0, 0.0
     body_ids = np.array([model.body(n).id for n in body_names], dtype=np.int64)
     root_jnt = model.body_jntadr[body_ids[0]]
     if model.jnt_type[root_jnt] != mujoco.mjtJoint.mjJNT_FREE:
@@ -220,6 +240,7 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
         root_qpos_adr=int(model.jnt_qposadr[root_jnt]), root_dof_adr=int(model.jnt_dofadr[root_jnt]),
         actuator_qpos_adr=model.jnt_qposadr[act_j].astype(np.int64), actuator_dof_adr=model.jnt_dofadr[act_j].astype(np.int64),
         contact_adr=contact_adr, sdf=sdf, object_name=name, meta=dict(meta or {}),
+        variants=OV.collect_variants(model, added[0], added[1], added[2], cfg, sdf) if added else None,
     )
 
 
@@ -247,10 +268,11 @@ def default_scene_config(embodiment: str) -> SceneConfig:
 
 
 def build_embodiment_scene(embodiment: str, obj=None, cfg: SceneConfig | None = None, sdf: SdfGrid | None = None,
-                           betas=None, skeleton=None) -> Scene:
+                           betas=None, skeleton=None, shapes=None) -> Scene:
     """:func:`build_scene` for a registered embodiment (``interprior.embodiments.get_embodiment``); ``cfg`` defaults
     to :func:`default_scene_config` (control always at 30 Hz).  ``betas`` / ``skeleton``: the body shape of a
-    shape-conditioned embodiment (see ``EmbodimentSpec.build_spec``)."""
+    shape-conditioned embodiment (see ``EmbodimentSpec.build_spec``); ``shapes``: object-shape variants (see
+    :func:`build_scene`)."""
     from interprior.embodiments import get_embodiment
 
     cfg = cfg if cfg is not None else default_scene_config(embodiment)
@@ -264,4 +286,4 @@ def build_embodiment_scene(embodiment: str, obj=None, cfg: SceneConfig | None = 
             "contact_bodies": list(getattr(emb, "contact_bodies", []) or []),
             "fingertip_bodies": list(getattr(emb, "fingertip_bodies", []) or []),
             "parents": np.asarray(emb.parents).tolist()}
-    return build_scene(spec, list(emb.body_names), obj, cfg, sdf, meta)
+    return build_scene(spec, list(emb.body_names), obj, cfg, sdf, meta, shapes)
