@@ -186,6 +186,7 @@ def test_residual_action_map_targets_next_reference_frame(demo_corpus, tmp_path)
 
     cfg = tiny_cfg(demo_corpus, tmp_path / "res", action_mode="residual", residual_scale=0.25)
     env, _, _ = build_expert_env(cfg, 3)
+    assert env.scene.variants.count == 5 and env.variant.shape == (3,)  # the default shape augmentation
     env.seq[:] = 0
     env.t[:] = torch.tensor([0, 5, 191])  # t + 1 = 192 is clipped to the sequence's final frame (191)
     sc, lib = env.scene, env.lib

@@ -53,6 +53,9 @@ def test_overrides_nested_and_errors(tmp_path):
     p = cfg.resolve(16).save(tmp_path / "c.json")
     back = ExpertConfig.load(p)
     assert back == cfg.resolve(16)
+    assert ExpertConfig().shapes.count == 4  # object-shape augmentation on by default (paper Sec. 3.2)
+    shapes = apply_overrides(cfg, {"shapes": {"count": 2, "uniform_scale": [0.95, 1.05]}}).shapes
+    assert shapes.count == 2 and shapes.uniform_scale == (0.95, 1.05) and shapes.kinds == ("uniform", "nonuniform")
     (tmp_path / "bad.json").write_text("{not json")
     with pytest.raises(InputError, match="bad.json"):
         ExpertConfig.load(tmp_path / "bad.json")

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from interprior.errors import InputError
+from interprior.sim.object_variants import ShapeRandomization
 
 
 @dataclass
@@ -84,13 +85,17 @@ class ExpertConfig:
     residual_scale: float = 0.5  # rad per unit action in residual mode (G1: x 0.25 effort/kp)
     skeleton: str = "reference"  # SMPL-X humanoid rest skeleton: reference (fitted to the run's body poses) | mean_shape
     g1_table_c: bool = True  # G1: multiply the Table C regularisers into the reward (interprior.train.g1_terms)
+    # object-shape augmentation (paper Sec. 3.2): the original + 4 scaled variants, one per env (interprior.sim.
+    # object_variants); evaluation always runs the original shape
+    shapes: ShapeRandomization = field(default_factory=lambda: ShapeRandomization(count=4))
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     env: dict = field(default_factory=dict)  # overrides of interprior.sim.env.EnvConfig (nested dicts)
 
     def resolve(self, num_envs: int | None = None, world_size: int = 1) -> ExpertConfig:
         """A copy with ``num_envs`` and the minibatch split resolved (see module doc)."""
-        cfg = dataclasses.replace(self, ppo=dataclasses.replace(self.ppo), network=dataclasses.replace(self.network))
+        cfg = dataclasses.replace(self, ppo=dataclasses.replace(self.ppo), network=dataclasses.replace(self.network),
+                                  shapes=dataclasses.replace(self.shapes))
         if num_envs is not None:
             cfg.num_envs = int(num_envs)
         if cfg.num_envs < 1 or cfg.ppo.horizon < 1:

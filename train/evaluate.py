@@ -102,6 +102,9 @@ def evaluate_expert(run_dir: str | Path, corpus: str | Path, repeats: int = 1, o
     with open_reference(corpus) as ref:
         trained = [s for s in state.get("sequence_ids", []) if s in ref]
     cfg.sequences = trained or None
+    from interprior.sim.object_variants import ShapeRandomization
+
+    cfg.shapes = ShapeRandomization()  # the original object only
     probe, _, refs = build_expert_env(cfg, 1)
     S = len(refs.sequences)
     T = int(probe.lib.seq_len.max())

@@ -61,7 +61,7 @@ def build_expert_env(cfg: ExpertConfig, num_envs: int | None = None, env_overrid
     from interprior.sim.rsl_rl import RslRlVecEnv
 
     refs = load_run_references(cfg.corpus, cfg.embodiment, cfg.sequences)
-    scene, lib = build_run_scene(refs, cfg.skeleton)
+    scene, lib = build_run_scene(refs, cfg.skeleton, cfg.shapes)
     run_cfg = cfg.resolve(num_envs)
     env_cfg = build_env_config(run_cfg, refs.embodiment)
     env_cfg = apply_overrides(env_cfg, {"seed": int(seed), **(env_overrides or {})}, "env_overrides")

@@ -130,9 +130,11 @@ def run_skeleton(refs: RunReferences, source: str = "corpus", spread_warn: float
     return sk
 
 
-def build_run_scene(refs: RunReferences, skeleton: str = "reference"):
+def build_run_scene(refs: RunReferences, skeleton: str = "reference", shapes=None):
     """Scene + motion library of a run.  ``skeleton`` (SMPL-X humanoid only): ``"reference"`` fits the humanoid's
-    rest skeleton to the references (:func:`run_skeleton`), ``"mean_shape"`` uses the built-in β = 0 one."""
+    rest skeleton to the references (:func:`run_skeleton`), ``"mean_shape"`` uses the built-in β = 0 one.
+    ``shapes``: :class:`interprior.sim.object_variants.ShapeRandomization` (scaled object variants) or None.
+    The motion library's interaction terms are the original object's either way."""
     from interprior.sim.reset import MotionLibrary
     from interprior.sim.scene import build_embodiment_scene
 
@@ -146,7 +148,7 @@ def build_run_scene(refs: RunReferences, skeleton: str = "reference"):
         warnings.warn(f"object {refs.mesh.object_id!r} has no convex decomposition in the corpus, so it is simulated "
                       "as its single convex hull (a concave object gets the wrong shape and mass); run "
                       "`interprior assets build --corpus CORPUS` first", stacklevel=2)
-    scene = build_embodiment_scene(refs.embodiment, obj, skeleton=sk)
+    scene = build_embodiment_scene(refs.embodiment, obj, skeleton=sk, shapes=shapes)
     lib = MotionLibrary.from_sequences(refs.sequences, scene, refs.dof_format)
     return scene, lib
 

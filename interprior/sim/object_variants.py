@@ -22,10 +22,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from interprior.geometry.sdf import SdfGrid, stack_grids
+if TYPE_CHECKING:
+    from interprior.geometry.sdf import SdfGrid
 
 
 @dataclass(frozen=True)
@@ -178,6 +180,8 @@ def add_object_variants(spec, obj, cfg, shapes: ShapeRandomization, body_name: s
 def collect_variants(model, objs: list, names: list, scales: np.ndarray, cfg,
                      base_sdf: SdfGrid | None) -> ObjectVariants:
     """:class:`ObjectVariants` from the compiled ``model`` and what :func:`add_object_variants` returned."""
+    from interprior.geometry.sdf import stack_grids
+
     props = [mass_properties(o, cfg) for o in objs]
     sup = [support_points(o) for o in objs]
     p = max(len(s) for s in sup)
