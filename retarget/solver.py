@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 from interprior.retarget import kinematics as K
+from interprior.retarget.normal_eq import NormalEquations
 
 #: object-frame points (M,3) and their frame indices (M,) -> (signed distance (M,) m, unit outward gradient (M,3))
 SdfFn = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
@@ -73,6 +74,7 @@ class SolverConfig:
     refine_object_step: float = 0.02  # m: the step guard (object_step) during the refinement only
     refine_relax_after: int = 2  # from this round on, frames still inside drop their hand-contact target
     float32: bool = True  # kinematics and Jacobians in float32 (normal equations accumulate in float64)
+    kernels: bool = True  # compiled row kernels (interprior.retarget.normal_eq); False = the torch reference path
 
 
 @dataclass
@@ -168,50 +170,6 @@ def _smooth_grad(x, mv, ma):
         g[1:-1] -= 2 * a
         g[:-2] += a
     return g
-
-
-class _Normal:
-    """Accumulates per-frame Gauss-Newton blocks ``H_t = sum J'J`` (T,n,n) and ``g_t = sum J'r`` (T,n) in the
-    residuals' dtype (float32 by default: converting every block to float64 measured as the largest copy cost)."""
-
-    def __init__(self, T: int, n: int, dtype: torch.dtype = torch.float64) -> None:
-        self.H = torch.zeros(T, n, n, dtype=dtype)
-        self.g = torch.zeros(T, n, dtype=dtype)
-        self.cost = 0.0
-
-    def add(self, r: torch.Tensor, J: torch.Tensor) -> None:
-        """``r (T, M)``, ``J (T, M, n)``; rows already weighted (zero rows are inactive)."""
-        Jt = J.transpose(1, 2)
-        self.H.baddbmm_(Jt, J)
-        self.g += (Jt @ r[..., None])[..., 0]
-        self.cost += float((r * r).sum())
-
-    def add_diag(self, cols: slice, r: torch.Tensor, w: torch.Tensor) -> None:
-        """Residuals ``r (T, m)`` = ``w * x[:, cols]`` + const with diagonal Jacobian ``w (T, m)``."""
-        idx = torch.arange(cols.start, cols.stop)
-        self.H[:, idx, idx] += w * w
-        self.g[:, cols] += w * r
-        self.cost += float((r * r).sum())
-
-    def add_rows(self, t: torch.Tensor, r: torch.Tensor, J: torch.Tensor) -> None:
-        """Sparse rows: frame ``t (M,)``, residual ``r (M,)``, Jacobian ``J (M, n)``.  The rows are packed per frame
-        (frames with rows only, padded to the largest count) and multiplied as one batched ``J'J``: the (M, n, n)
-        outer products of an ``index_add`` measured as the largest cost once thousands of samples are active."""
-        if len(t) == 0:
-            return
-        if len(t) > 1 and not bool((t[1:] >= t[:-1]).all()):
-            o = torch.argsort(t, stable=True)
-            t, r, J = t[o], r[o], J[o]
-        frames, cnt = torch.unique_consecutive(t, return_counts=True)
-        slot = torch.repeat_interleave(torch.arange(len(frames)), cnt)
-        pos = torch.arange(len(t)) - (torch.cumsum(cnt, 0) - cnt)[slot]
-        Jp = J.new_zeros(len(frames), int(cnt.max()), J.shape[1])
-        rp = r.new_zeros(len(frames), Jp.shape[1])
-        Jp[slot, pos], rp[slot, pos] = J, r
-        Jt = Jp.transpose(1, 2)
-        self.H.index_add_(0, frames, Jt @ Jp)
-        self.g.index_add_(0, frames, (Jt @ rp[..., None])[..., 0])
-        self.cost += float((r * r).sum())
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
@@ -357,12 +315,10 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
     obj_log: list[tuple[int, float]] = []
     for _it in range(cfg.iterations):
         fk = K.forward(tree, x, prob.root_ref)
-        ne = _Normal(T, n, DT)
+        ne = NormalEquations(tree, fk, cfg.kernels)
         # keypoints
         pk = K.points_world(fk, prob.kp_body, prob.kp_local)
-        Jk = K.point_jacobian(tree, fk, prob.kp_body, pk)
-        w = (cfg.w_keypoint * prob.kp_w)[None]  # (1,K,3)
-        ne.add(((pk - prob.targets) * w).reshape(T, -1), (Jk * w[..., None]).reshape(T, -1, n))
+        ne.points(pk, prob.kp_body, prob.targets, (cfg.w_keypoint * prob.kp_w)[None])
         # stance: sole points planted and on the floor (z = 0).  The anchor of each stance run is the run mean
         # of the sole points after the warm-up iterations (feet then follow the scaled source feet), frozen so
         # the rest is a fixed-target least-squares problem.
@@ -370,28 +326,24 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         if anchors is None and _it == cfg.warmup_iterations:
             anchors = _stance_anchors(ps, run, prob.stance_drift)
         if anchors is not None:
-            Js = K.point_jacobian(tree, fk, sole_body, ps.reshape(T, -1, 3)).reshape(T, nf, ns, 3, n)
-            for f in range(nf):
-                ww = cfg.w_stance * (run[f] >= 0).to(DT)[:, None, None]
-                ne.add(((ps[:, f] - anchors[f]) * ww).reshape(T, -1), (Js[:, f] * ww[..., None]).reshape(T, -1, n))
+            ws = cfg.w_stance * torch.stack([(r >= 0) for r in run], 1).to(DT)  # (T, F)
+            ne.points(ps.reshape(T, -1, 3), sole_body, torch.stack(anchors, 1).reshape(T, -1, 3),
+                      ws.repeat_interleave(ns, 1)[..., None])  # fmt: skip
         full = _it >= cfg.warmup_iterations  # warm-up: keypoints, hands and priors only
         # floor: every collision point above z = 0 (sparse active set)
         obj_on = prob.sdf is not None and (full or cfg.object_in_warmup)
         pc = K.points_world(fk, prob.col_body, prob.col_local) if (full or obj_on) else None
-        tt, pp = torch.nonzero(pc[..., 2] < rad, as_tuple=True) if full else (torch.zeros(0, dtype=torch.int64),) * 2
-        ac = K.axis_cross_anchor(fk) if full or obj_on else None  # shared by the sparse directional rows
-        if len(tt):
+        if full:
+            tt, pp = torch.nonzero(pc[..., 2] < rad, as_tuple=True)
             ez = torch.zeros(len(tt), 3, dtype=DT)
             ez[:, 2] = 1.0
-            Jz = K.normal_jacobian_rows(tree, fk, tt, prob.col_body[pp], pc[tt, pp], ez, ac)
-            ne.add_rows(tt, cfg.w_floor * (pc[tt, pp, 2] - rad[pp]), cfg.w_floor * Jz)
+            ne.directional(tt, prob.col_body[pp], pc[tt, pp], ez, pc[tt, pp, 2] - rad[pp], cfg.w_floor)
         # hand contact in the object frame
         if prob.hand_contact.any():
-            ph = pk[:, prob.hand_kp]
-            ww = cfg.w_hand * prob.hand_contact.to(DT)[..., None]
-            ne.add(((ph - prob.hand_target) * ww).reshape(T, -1), (Jk[:, prob.hand_kp] * ww[..., None]).reshape(T, -1, n))
+            ne.points(pk[:, prob.hand_kp], prob.kp_body[prob.hand_kp], prob.hand_target,
+                      cfg.w_hand * prob.hand_contact.to(DT)[..., None])  # fmt: skip
         # object non-penetration through the SDF (sparse active set)
-        guard = None  # (frames, d clearance/dx, allowed inward motion (m)) of the samples near the object
+        guard = None  # (rows near the object, allowed inward motion (m)) for the step guard
         if obj_on:
             local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot  # object frame, row vectors
             near = near_object(prob, local, rad + cfg.object_margin)
@@ -405,28 +357,28 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
             obj_log.append((int(act.sum()), float(sd_near.min()) if len(sd_near) else 0.0))
             if len(tt):
                 nw = torch.einsum("mij,mj->mi", prob.obj_rot[tt], grad_near[zone])  # world gradient
-                Jn = K.normal_jacobian_rows(tree, fk, tt, prob.col_body[pp], pc[tt, pp], nw, ac)  # d clearance/dx
-                ne.add_rows(tt[act], cfg.w_object * r[act], cfg.w_object * Jn[act])
+                rows = (tt, prob.col_body[pp], pc[tt, pp], nw)  # d clearance/dx = nw . dp/dx
+                ne.directional(*(v[act] for v in rows), r[act], cfg.w_object)
                 if cfg.object_step > 0:
-                    guard = (tt, Jn, r.clamp(min=0.0) + cfg.object_step)
+                    guard = (rows, r.clamp(min=0.0) + cfg.object_step)
         # self-collision sphere pairs (sparse active set)
-        if prob.self_pairs is not None and full:
+        if prob.self_pairs is not None and full and ne.kern is not None:
+            ne.self_collision(prob.self_pairs, prob.self_boxes, cfg.self_margin, cfg.w_self)
+        elif prob.self_pairs is not None and full:
             sb, sl, sr, ia, ib = prob.self_pairs
             sw = K.points_world(fk, sb, sl)
             pa, pb = sw[:, ia], sw[:, ib]
-            ab, bb = sb[ia], sb[ib]
             dv = pa - pb
             dist = (dv * dv).sum(-1).sqrt().clamp(min=1e-9)
             gap = dist - sr[ia] - sr[ib]
             tt, qq = torch.nonzero(gap < cfg.self_margin, as_tuple=True)
             if len(tt):
                 u = dv[tt, qq] / dist[tt, qq, None]
-                Jd = (K.normal_jacobian_rows(tree, fk, tt, ab[qq], pa[tt, qq], u, ac)
-                      - K.normal_jacobian_rows(tree, fk, tt, bb[qq], pb[tt, qq], u, ac))
-                ne.add_rows(tt, cfg.w_self * (gap[tt, qq] - cfg.self_margin), cfg.w_self * Jd)
+                ne.directional(tt, sb[ia][qq], pa[tt, qq], u, gap[tt, qq] - cfg.self_margin, cfg.w_self,
+                               sb[ib][qq], pb[tt, qq])  # fmt: skip
             if prob.self_boxes is not None:
-                tt, r, Jd = _sphere_box_rows(tree, fk, sw, prob.self_pairs, prob.self_boxes, cfg.self_margin, ac)
-                ne.add_rows(tt, cfg.w_self * r, cfg.w_self * Jd)
+                tt, ba, bb, p, nw, r = _sphere_box_rows(fk, sw, prob.self_pairs, prob.self_boxes, cfg.self_margin)
+                ne.directional(tt, ba, p, nw, r, cfg.w_self, bb, p)
         # joint-limit awareness: one-sided pull back inside [lo + band, hi - band] so the Gauss-Newton step
         # redistributes motion to free joints instead of pushing into a limit it will be clamped at
         over = torch.clamp(x[:, 6:] - (hi - cfg.limit_band), min=0) + torch.clamp(x[:, 6:] - (lo + cfg.limit_band), max=0)
@@ -440,6 +392,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         xd = x.to(torch.float64)
         sg = _smooth_grad(xd, mv_t, ma_t)
         log.append(ne.cost + float((xd * sg).sum()))
+        ne.finish()
         H = ne.H
         H.diagonal(dim1=1, dim2=2).add_(cfg.damping)
         d, cg_it = _solve_pcg(H.numpy(), (ne.g.to(torch.float64) + sg).numpy(), mv, ma,
@@ -449,7 +402,8 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         norm = (d * d).sum(-1, keepdim=True).sqrt()
         d = d * torch.clamp(cfg.max_step / norm.clamp(min=1e-12), max=1.0)
         if guard is not None:
-            d = d * _object_step_scale(d, *guard)[:, None]
+            rows, allowed = guard
+            d = d * _object_step_scale(d, rows[0], ne.directional_dot(*rows, d), allowed)[:, None]
         x = x + d
         x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
     anchor = torch.stack(anchors, 1) if anchors is not None else None
@@ -468,10 +422,12 @@ def box_distance(q: torch.Tensor, half: torch.Tensor) -> tuple[torch.Tensor, tor
     return outside + inside, n
 
 
-def _sphere_box_rows(tree, fk, sw, self_pairs, self_boxes, margin, ac):
-    """Self-collision rows of the sphere-box pairs: ``(frames (M,), residual (M,) m, Jacobian (M, n))`` where a
-    sphere is closer than ``margin`` to a box primitive of another body (exact box distance: sphere proxies of a
-    box round its edges by 0.4 r, which let forearms sink 1-2 cm into the G1 torso box on the benchmark clips)."""
+def _sphere_box_rows(fk, sw, self_pairs, self_boxes, margin):
+    """Self-collision rows of the sphere-box pairs where a sphere is closer than ``margin`` to a box primitive of
+    another body (exact box distance: sphere proxies of a box round its edges by 0.4 r, which let forearms sink
+    1-2 cm into the G1 torso box on the benchmark clips): ``(frames (M,), sphere body (M,), box body (M,),
+    sphere centre (M,3) m, world box normal (M,3), residual (M,) m)``; the row's Jacobian is the normal times the
+    centre's motion on the sphere body minus the same point's motion on the box body."""
     sb, _, sr = self_pairs[:3]
     box_body, box_pos, box_rot, box_half, sa, kb = self_boxes
     bb = box_body[kb]
@@ -483,18 +439,16 @@ def _sphere_box_rows(tree, fk, sw, self_pairs, self_boxes, margin, ac):
     gap = dist - sr[sa]
     tt, qq = torch.nonzero(gap < margin, as_tuple=True)
     nw = (rb[tt, qq] @ n[tt, qq, :, None])[..., 0]
-    p = c[tt, qq]
-    jd = (K.normal_jacobian_rows(tree, fk, tt, sb[sa[qq]], p, nw, ac)
-          - K.normal_jacobian_rows(tree, fk, tt, bb[qq], p, nw, ac))
-    return tt, gap[tt, qq] - margin, jd
+    return tt, sb[sa[qq]], bb[qq], c[tt, qq], nw, gap[tt, qq] - margin
 
 
-def _object_step_scale(d: torch.Tensor, frames: torch.Tensor, jn: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:
+def _object_step_scale(d: torch.Tensor, frames: torch.Tensor, change: torch.Tensor, allowed: torch.Tensor
+                       ) -> torch.Tensor:
     """``(T,)`` factors <= 1 on the step ``d (T, n)`` so that no watched sample moves inward (predicted clearance
-    change ``jn (M, n) . d[frames]``) by more than ``allowed (M,)`` m in one iteration.  A sample that would jump
+    change ``change (M,)`` = ``J (M, n) . d[frames]``) by more than ``allowed (M,)`` m in one iteration.  A sample that would jump
     deep into a thin part (a table top entered through its edge) lands where the SDF gradient points to the far
     faces and gets stuck between them; stopped at the surface, its gradient still points back out."""
-    inward = -(jn * d[frames]).sum(-1)
+    inward = -change
     ratio = torch.where(inward > allowed, allowed / inward.clamp(min=1e-12), torch.ones_like(inward))
     return torch.ones(len(d), dtype=d.dtype).scatter_reduce_(0, frames, ratio, reduce="amin")
 
