@@ -106,6 +106,41 @@ def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = Fa
             "track_per_episode": float(np.mean(returns)) if returns else float("nan")}
 
 
+def reevaluate(run_dir: str, shapes: int, console) -> dict:
+    """The same-rollout rows of a finished run, without training: its newest checkpoint, its untrained
+    initialisation (rebuilt from the run's seed) and the zero-action policy, with ``shapes`` object variants."""
+    from interprior.train.config import ExpertConfig
+    from interprior.train.evaluate import load_actor
+    from interprior.train.expert import ExpertTrainer, load_checkpoint
+    from rich.table import Table
+
+    from interprior.sim.object_variants import ShapeRandomization
+
+    state, path = load_checkpoint(run_dir)
+    if state is None:
+        raise SystemExit(f"{run_dir}: no loadable checkpoint")
+    trained, cfg = load_actor(state)
+    cfg = ExpertConfig.from_dict(cfg.to_dict())
+    cfg.shapes = ShapeRandomization(count=shapes)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg.out = tmp
+        tr = ExpertTrainer(cfg, console=console)  # same seed: the run's untrained initialisation
+        rc = tr.cfg
+        res = {"checkpoint": str(path), "iteration": state.get("iteration"), "shapes": shapes,
+               "untrained": rollout_stats(rc, tr.actor.eval()), "trained": rollout_stats(rc, trained),
+               "zero_action": rollout_stats(rc, None, zero=True)}
+    table = Table(title=f"{path.name}: same rollout, {shapes} object variants", title_justify="left")
+    for c in ("metric", "untrained", "trained", "zero action"):
+        table.add_column(c, justify="left" if c == "metric" else "right")
+    for key, name in (("episode_length", "episode length (steps)"), ("track", "r_track per step"),
+                      ("track_per_episode", "r_track summed over an episode")):
+        table.add_row(name, *(f"{res[k][key]:.3f}" for k in ("untrained", "trained", "zero_action")))
+    console.print(table)
+    return res
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=55.0)
@@ -124,6 +159,8 @@ def main() -> None:
     ap.add_argument("--results-name", default=None, help="file name under benchmarks/results/")
     ap.add_argument("--set", default="{}", help="more ExpertConfig overrides as JSON, e.g. "
                     "'{\"ppo\": {\"use_clipped_value_loss\": false}}' (printed and saved in the results)")
+    ap.add_argument("--eval-run", default=None, help="only re-measure the same-rollout rows of a finished run folder")
+    ap.add_argument("--shapes", type=int, default=0, help="with --eval-run: object variants in the rollouts")
     args = ap.parse_args()
 
     from interprior.train.config import ExpertConfig, apply_overrides
@@ -135,6 +172,13 @@ def main() -> None:
     from interprior.atomic import atomic_write_text
 
     console = Console()
+    if args.eval_run:
+        res = reevaluate(args.eval_run, args.shapes, console)
+        dest = REPO / "benchmarks" / "results" / (args.results_name or "train_expert_reeval.json")
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(dest, json.dumps(res, indent=1))
+        console.print(f"wrote {dest}")
+        return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     corpus = convert_fixture(out / "corpus.h5", args.sequence)
