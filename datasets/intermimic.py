@@ -12,6 +12,9 @@ mirrored left-thumb offsets, or refused with ``finger_defect="refuse"``); tensor
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +28,7 @@ from interprior.body_models.skeleton import (
 )
 from interprior.errors import InputError
 from interprior.geometry import rotations as R
-from interprior.reference.schema import ContactTrack, SequenceMeta
+from interprior.reference.schema import ContactTrack, ObjectMesh, SequenceMeta
 
 from .assemble import euler_xyz, heading_transform, local_quats, make_sequence, rigid_transform
 from .common import (
@@ -65,7 +68,8 @@ BONE_STD_TOL_M = 1e-3
 
 @dataclass(frozen=True)
 class Tensor591:
-    """The named blocks of one InterMimic tensor, wxyz, float64. Shapes: T frames, 52 bodies."""
+    """The named blocks of one InterMimic tensor, wxyz, float64 (the compiled split keeps the positions in the
+    file's float32). Shapes: T frames, 52 bodies."""
 
     root_pos: np.ndarray  # (T, 3) m
     root_quat: np.ndarray  # (T, 4) wxyz
@@ -105,35 +109,26 @@ def leading_zero_rows(arr: np.ndarray) -> int:
 
 
 def split_tensor(arr: np.ndarray, path: str | Path) -> Tensor591:
-    """Named, validated wxyz blocks of a (T, 591) tensor (leading zero rows already dropped)."""
+    """Named, validated wxyz blocks of a (T, 591) tensor (leading zero rows already dropped); the numpy reference
+    of the compiled split (``_intermimic_numba.split_kernel``) that :func:`convert_tensor` uses."""
     a = as_array(arr, path, "tensor", (None, NUM_COLS))
     T = a.shape[0]
-    for sl in ZERO_COLS:
-        if np.any(a[:, sl] != 0):
-            raise InputError(path, f"columns {sl.start}:{sl.stop}", "padding columns must be zero")
     zero_rows = np.where(~np.any(a[:, POSE_COLS] != 0, axis=1))[0]
-    if zero_rows.size:
-        raise InputError(path, f"row {int(zero_rows[0])}", "all-zero pose row inside the sequence")
-    quats = {
-        "root_rot (cols 3:7)": a[:, ROOT_ROT],
-        "obj_rot (cols 321:325)": a[:, OBJ_ROT],
-        "body_rot (cols 383:591)": a[:, BODY_ROT].reshape(T, 52, 4),
-    }
-    for name, q in quats.items():
-        err = np.abs(np.linalg.norm(q, axis=-1) - 1.0)
-        if err.max() > 1e-3:
-            raise InputError(path, name, f"non-unit quaternion (|norm - 1| up to {err.max():.3g})")
+    quats = (a[:, ROOT_ROT], a[:, OBJ_ROT], a[:, BODY_ROT].reshape(T, 52, 4))
     contact_h = a[:, CONTACT_HUMAN]
-    if not np.isin(contact_h, (-1.0, 0.0, 1.0)).all():
-        raise InputError(path, "contact_human (cols 331:383)", "labels must be -1, 0 or 1")
-    if not np.isin(a[:, CONTACT_OBJ], (0.0, 1.0)).all():
-        raise InputError(path, "contact_obj (col 330)", "labels must be 0 or 1")
+    _raise_if_invalid(
+        path, pad_nonzero=[bool(np.any(a[:, sl] != 0)) for sl in ZERO_COLS],
+        inner_zero_row=int(zero_rows[0]) if zero_rows.size else -1,
+        norm_err=[float(np.abs(np.linalg.norm(q, axis=-1) - 1.0).max()) for q in quats],
+        contact_human_bad=not np.isin(contact_h, (-1.0, 0.0, 1.0)).all(),
+        contact_obj_bad=not np.isin(a[:, CONTACT_OBJ], (0.0, 1.0)).all(),
+    )  # fmt: skip
     return Tensor591(
         root_pos=a[:, ROOT_POS],
         root_quat=R.quat_normalize(R.xyzw_to_wxyz(a[:, ROOT_ROT])),
         dof_exp=a[:, DOF_POS].reshape(T, 51, 3),
         body_pos=a[:, BODY_POS].reshape(T, 52, 3),
-        body_quat=R.quat_normalize(R.xyzw_to_wxyz(quats["body_rot (cols 383:591)"])),
+        body_quat=R.quat_normalize(R.xyzw_to_wxyz(quats[2])),
         obj_pos=a[:, OBJ_POS],
         obj_quat=R.quat_normalize(R.xyzw_to_wxyz(a[:, OBJ_ROT])),
         contact_obj=a[:, CONTACT_OBJ].astype(np.int8),
@@ -141,22 +136,55 @@ def split_tensor(arr: np.ndarray, path: str | Path) -> Tensor591:
     )
 
 
+_QUAT_FIELDS = ("root_rot (cols 3:7)", "obj_rot (cols 321:325)", "body_rot (cols 383:591)")
+
+
+def _raise_if_invalid(path, *, pad_nonzero, inner_zero_row: int, norm_err, contact_human_bad: bool,
+                      contact_obj_bad: bool) -> None:
+    """The checks of one tensor, in this order: padding columns zero, no all-zero pose row inside the sequence,
+    unit quaternions (|norm - 1| <= 1e-3), contact labels in {-1, 0, 1} / {0, 1}; the first failure raises."""
+    for sl, bad in zip(ZERO_COLS, pad_nonzero, strict=True):
+        if bad:
+            raise InputError(path, f"columns {sl.start}:{sl.stop}", "padding columns must be zero")
+    if inner_zero_row >= 0:
+        raise InputError(path, f"row {inner_zero_row}", "all-zero pose row inside the sequence")
+    for name, err in zip(_QUAT_FIELDS, norm_err, strict=True):
+        if err > 1e-3:
+            raise InputError(path, name, f"non-unit quaternion (|norm - 1| up to {err:.3g})")
+    if contact_human_bad:
+        raise InputError(path, "contact_human (cols 331:383)", "labels must be -1, 0 or 1")
+    if contact_obj_bad:
+        raise InputError(path, "contact_obj (col 330)", "labels must be 0 or 1")
+
+
 # ------------------------------------------------------------------------------------------ finger defect
 #: The wrist of each finger body in ``_FINGER_BODIES``.
 _FINGER_WRIST = np.array([INTERMIMIC_BODY_NAMES.index(f"{INTERMIMIC_BODY_NAMES[i][0]}_Wrist") for i in _FINGER_BODIES])
+#: The parent of each finger body in ``_FINGER_BODIES``.
+_FINGER_PARENT = INTERMIMIC_PARENTS[_FINGER_BODIES].astype(np.int64)
 
 
 def finger_defect(body_pos: np.ndarray) -> dict:
     """Detect mis-indexed finger positions (T, 52, 3) m: a finger body out of reach of its wrist, or a finger bone
     whose length changes over time. Returns ``{"defective": bool, "max_reach_m", "max_bone_std_m"}``."""
+    fast = _kernels() if isinstance(body_pos, np.ndarray) and body_pos.dtype in (np.float32, np.float64) else None
+    if fast is not None and body_pos.ndim == 3 and body_pos.shape[1:] == (52, 3) and len(body_pos):
+        return _defect(*fast.finger_stats(np.ascontiguousarray(body_pos), _FINGER_BODIES, _FINGER_WRIST,
+                                          _FINGER_PARENT))
+    return _finger_defect_numpy(body_pos)
+
+
+def _finger_defect_numpy(body_pos: np.ndarray) -> dict:
+    """:func:`finger_defect` in numpy (the fallback, and the reference of ``_intermimic_numba.finger_stats``)."""
     reach = np.linalg.norm(body_pos[:, _FINGER_BODIES] - body_pos[:, _FINGER_WRIST], axis=-1).max()
-    bone = np.linalg.norm(body_pos[:, _FINGER_BODIES] - body_pos[:, INTERMIMIC_PARENTS[_FINGER_BODIES]], axis=-1)
+    bone = np.linalg.norm(body_pos[:, _FINGER_BODIES] - body_pos[:, _FINGER_PARENT], axis=-1)
     std = bone.std(axis=0).max() if bone.shape[0] > 1 else 0.0
-    return {
-        "defective": bool(reach > FINGER_MAX_REACH_M or std > BONE_STD_TOL_M),
-        "max_reach_m": float(reach),
-        "max_bone_std_m": float(std),
-    }
+    return _defect(float(reach), float(std))
+
+
+def _defect(reach: float, std: float) -> dict:
+    return {"defective": bool(reach > FINGER_MAX_REACH_M or std > BONE_STD_TOL_M), "max_reach_m": reach,
+            "max_bone_std_m": std}
 
 
 _H2SLOT = {int(x): s for s, x in enumerate(SMPLH_TO_INTERMIMIC)}
@@ -215,6 +243,53 @@ def to_tensor(seq) -> np.ndarray:
     return out.astype(np.float32)
 
 
+# ------------------------------------------------------------------------------------------ compiled split
+_NUMBA = None
+_ALL_DOF_BODIES = np.arange(51, dtype=np.int64)
+
+
+def _kernels():
+    """:mod:`interprior.datasets._intermimic_numba`, or None where numba is not installed (numpy path)."""
+    global _NUMBA
+    if _NUMBA is None:
+        try:
+            from . import _intermimic_numba as mod
+        except ImportError:
+            mod = False
+        _NUMBA = mod
+    return _NUMBA or None
+
+
+def _split_numpy(a: np.ndarray, path: Path) -> tuple[Tensor591, dict, float]:
+    """(blocks, finger_defect, max |root_pos - body_pos[:, 0]| m) of rows without leading zero rows."""
+    t = split_tensor(a, path)
+    return t, finger_defect(t.body_pos), float(np.abs(t.root_pos - t.body_pos[:, 0]).max())
+
+
+def _split_compiled(fast, arr: np.ndarray, skip: int, path: Path) -> tuple[Tensor591, dict, float]:
+    """:func:`_split_numpy` of ``arr[skip:]`` in one compiled pass (``_intermimic_numba.split_kernel``): the same
+    checks in the same order and the same float64 quaternions; positions stay float32 as stored."""
+    bp, bq, rq, op, oq, dof, ch, co, st = fast.split(arr, skip, _FINGER_BODIES, _FINGER_WRIST, _FINGER_PARENT)
+    _raise_if_invalid(
+        path, pad_nonzero=(st[fast.STAT_PAD_7_9] > 0, st[fast.STAT_PAD_325_330] > 0),
+        inner_zero_row=int(st[fast.STAT_INNER_ZERO_ROW]),
+        norm_err=[float(st[k]) for k in (fast.STAT_ROOT_NORM, fast.STAT_OBJ_NORM, fast.STAT_BODY_NORM)],
+        contact_human_bad=st[fast.STAT_CONTACT_HUMAN] > 0, contact_obj_bad=st[fast.STAT_CONTACT_OBJ] > 0,
+    )  # fmt: skip
+    t = Tensor591(root_pos=arr[skip:, ROOT_POS], root_quat=rq, dof_exp=dof, body_pos=bp, body_quat=bq, obj_pos=op,
+                  obj_quat=oq, contact_obj=co, contact_human=ch)  # fmt: skip
+    return t, _defect(float(st[fast.STAT_REACH]), float(st[fast.STAT_BONE_STD])), float(st[fast.STAT_ROOT_MISMATCH])
+
+
+def _hinge_angles(dof_exp: np.ndarray) -> np.ndarray:
+    """The 153 hinge angles (T, 153) rad of the file's 51 exp-maps (T, 51, 3): intrinsic XYZ Euler angles of each
+    local rotation, by the compiled SMPL kernel (identity axis order) when numba is there."""
+    rk = R._numba_kernels()
+    if rk is None:
+        return euler_xyz(R.axis_angle_to_quat(dof_exp)).reshape(len(dof_exp), -1)
+    return rk.smpl_to_euler_xyz(dof_exp, _ALL_DOF_BODIES, (0, 1, 2), np.float32).reshape(len(dof_exp), -1)
+
+
 # ------------------------------------------------------------------------------------------------ convert
 def _object_name(stem: str) -> str:
     parts = stem.split("_")
@@ -224,16 +299,56 @@ def _object_name(stem: str) -> str:
 
 
 def _find_mesh(path: Path, name: str, options: ConvertOptions, root: str | None) -> Path:
-    roots = [Path(options.objects_dir)] if options.objects_dir else []
+    try:
+        return Path(_mesh_lookup(str(path.parent), name, options.objects_dir, root))
+    except LookupError as exc:
+        raise InputError(path, "object", f"mesh for object {name!r} not found (looked for <objects>/{name}/{name}.obj "
+                                         f"under {exc.args[0]}; pass --objects DIR)") from None
+
+
+@functools.lru_cache(maxsize=4096)
+def _mesh_lookup(folder: str, name: str, objects_dir: str | None, root: str | None) -> str:
+    """The mesh of object ``name`` for a file in ``folder``: the first ``<r>/<name>/<name>.obj`` or
+    ``<r>/objects/<name>/<name>.obj`` of the candidate roots. Memoised (the files of one folder share a few
+    objects; a mesh removed later fails in ``load_mesh``, naming it); LookupError (not cached) when none exists."""
+    roots = [Path(objects_dir)] if objects_dir else []
     for base in [Path(root)] if root else []:
         roots += [base / "objects", base / "assets" / "objects", base.parent / "assets" / "objects"]
-    roots += [path.parent / "objects", path.parent.parent / "assets" / "objects", path.parent.parent / "objects"]
+    here = Path(folder)
+    roots += [here / "objects", here.parent / "assets" / "objects", here.parent / "objects"]
     for r in roots:
         for cand in (r / name / f"{name}.obj", r / "objects" / name / f"{name}.obj"):
             if cand.is_file():
-                return cand
-    raise InputError(path, "object", f"mesh for object {name!r} not found (looked for <objects>/{name}/{name}.obj "
-                                     f"under {', '.join(str(r) for r in roots[:4])}; pass --objects DIR)")
+                return str(cand)
+    raise LookupError(", ".join(str(r) for r in roots[:4]))
+
+
+def _object_mesh(name: str, mesh_path: str | Path) -> tuple[ObjectMesh, np.ndarray]:
+    """The canonical mesh of object ``name`` (with InterAct's 340 object sample points, moved into its frame, when
+    ``sample_points.npy`` lies beside it) and its centroid c (3,) m in the file's object frame. Memoised per file
+    path and mtime; each call returns a shallow copy with its own attrs/extra (as ``canonical_object``)."""
+    sp = Path(mesh_path).with_name("sample_points.npy")
+    stamps = []
+    for f in (mesh_path, sp):
+        try:
+            stamps.append(os.stat(f).st_mtime_ns)
+        except OSError:
+            stamps.append(None)  # a missing mesh raises in load_mesh; missing sample points are optional
+    mesh, c = _object_mesh_cached(name, str(mesh_path), *stamps)
+    return dataclasses.replace(mesh, attrs=dict(mesh.attrs), extra=dict(mesh.extra)), c
+
+
+@functools.lru_cache(maxsize=32)
+def _object_mesh_cached(name: str, mesh_path: str, _mtime, sp_mtime) -> tuple[ObjectMesh, np.ndarray]:
+    v, f = load_mesh(mesh_path)
+    mesh, c = canonical_object(object_id("intermimic", name), v, f, mesh_path)
+    if sp_mtime is not None:
+        sp = Path(mesh_path).with_name("sample_points.npy")
+        pts = as_array(np.load(sp, allow_pickle=False), sp, "sample_points", (None, 3))
+        mesh.extra["source_sample_points"] = (pts - c).astype(np.float32)
+        mesh.extra["source_sample_points"].setflags(write=False)  # shared by every sequence of this object
+    c.setflags(write=False)
+    return mesh, c
 
 
 def convert_tensor(
@@ -243,16 +358,21 @@ def convert_tensor(
     """Pure conversion of one (T, 591) float32 tensor (``path`` is only named in errors and provenance)."""
     path = Path(path)
     notes: list[str] = []
-    if not np.isfinite(arr).all():
-        raise InputError(path, "tensor", f"{int((~np.isfinite(arr)).sum())} NaN/Inf values")
-    skip = leading_zero_rows(arr)
+    fast = _kernels() if arr.dtype == np.float32 and arr.ndim == 2 and arr.shape[1] == NUM_COLS else None
+    if fast is not None:
+        arr = np.ascontiguousarray(arr)
+        bad, skip = fast.scan_kernel(arr)
+    else:
+        bad = int((~np.isfinite(arr)).sum())
+        skip = leading_zero_rows(arr) if not bad else 0
+    if bad:
+        raise InputError(path, "tensor", f"{bad} NaN/Inf values")
     if skip == arr.shape[0]:
         raise InputError(path, "tensor", "every row is zero")
     if skip:
         notes.append(f"dropped {skip} leading all-zero row(s)")
-    t = split_tensor(arr[skip:], path)
+    t, defect, root_mismatch = _split_compiled(fast, arr, skip, path) if fast else _split_numpy(arr[skip:], path)
     body_pos, contact_h = t.body_pos, t.contact_human
-    defect = finger_defect(body_pos)
     extra = {"skipped_leading_rows": skip, "finger_defect": "none", "skeleton_kind": "source_joints",
              "floor_rule": "source", "source_variant": variant}
     if defect["defective"]:
@@ -261,26 +381,21 @@ def convert_tensor(
                              f"mis-indexed finger positions (finger up to {defect['max_reach_m']:.2f} m from its "
                              f"wrist, bone-length std {defect['max_bone_std_m']:.3f} m); use OMOMO_new/ files or "
                              "--finger-defect repair")  # fmt: skip
-        body_pos = repair_fingers(body_pos, t.body_quat)
+        body_pos = repair_fingers(body_pos.astype(np.float64), t.body_quat)  # never moves body 0 (root check)
         contact_h = repair_contact_labels(contact_h)
         after = finger_defect(body_pos)
         if after["defective"]:
             raise InputError(path, "body_pos (cols 162:318)", "finger positions are wrong and the repair failed")
         extra["finger_defect"] = "repaired"
         notes.append(f"finger positions repaired (reach {defect['max_reach_m']:.2f} m -> {after['max_reach_m']:.2f} m)")
-    if np.abs(t.root_pos - body_pos[:, 0]).max() > 1e-4:
+    if root_mismatch > 1e-4:
         raise InputError(path, "root_pos (cols 0:3)", "root position differs from body_pos[0]")
 
     name = _object_name(path.stem)
     objects = {}
     obj_pos, obj_quat = t.obj_pos, t.obj_quat
     if mesh_path is not None:
-        v, f = load_mesh(mesh_path)
-        mesh, c = canonical_object(object_id("intermimic", name), v, f, mesh_path)
-        sp = Path(mesh_path).with_name("sample_points.npy")
-        if sp.is_file():  # InterAct's 340 object sample points, moved into the canonical object frame
-            pts = as_array(np.load(sp, allow_pickle=False), sp, "sample_points", (None, 3))
-            mesh.extra["source_sample_points"] = (pts - c).astype(np.float32)
+        mesh, c = _object_mesh(name, mesh_path)
         objects[mesh.object_id] = mesh
         obj_pos = obj_pos + R.quat_rotate(obj_quat, np.broadcast_to(c, obj_pos.shape))
 
@@ -298,7 +413,7 @@ def convert_tensor(
         split="test" if subject in OMOMO_TEST_SUBJECTS else "train", extra=extra,
     )  # fmt: skip
     contact = ContactTrack(body=contact_h, object=t.contact_obj, attrs={"source": "intermimic .pt labels"})
-    dof = euler_xyz(R.axis_angle_to_quat(t.dof_exp)).reshape(len(t.dof_exp), -1)  # the file's exp-maps -> hinges
+    dof = _hinge_angles(t.dof_exp)
     seq = make_sequence(sequence_id, meta, body_pos, body_quat, obj_pos, obj_quat, contact=contact, dof_pos=dof)
     return Converted(sequences=[seq], objects=objects, notes=notes)
 
@@ -308,17 +423,33 @@ def discover(src: Path, options: ConvertOptions) -> list[SourceItem]:
     src = Path(src)
     if not src.exists():
         raise InputError(src, None, "source not found")
-    files = [src] if src.is_file() else sorted(src.rglob("*.pt"))
+    files = [(str(src), src.stat().st_size)] if src.is_file() else _pt_files(str(src))
     root = str(src if src.is_dir() else src.parent)
     items = []
-    for f in files:
-        split = "test" if f.stem.split("_")[0] in OMOMO_TEST_SUBJECTS else "train"
+    for path, size in files:
+        folder, name = os.path.split(path)
+        stem = name[:-3] if name.endswith(".pt") else Path(name).stem
+        split = "test" if stem.split("_")[0] in OMOMO_TEST_SUBJECTS else "train"
         if options.split != "all" and split != options.split:
             continue
-        size = f.stat().st_size
-        items.append(SourceItem(key=f"{f.parent.name}/{f.stem}", path=str(f), frames_hint=max(size // 2364, 1),
-                                info={"root": root}))
+        items.append(SourceItem(key=f"{os.path.basename(folder)}/{stem}", path=path,
+                                frames_hint=max(size // 2364, 1), info={"root": root}))
     return items
+
+
+def _pt_files(top: str) -> list[tuple[str, int]]:
+    """``(path, size)`` of every regular ``*.pt`` file under ``top`` (symlinked folders not followed, as
+    ``Path.rglob``), in the order of ``sorted(Path(top).rglob("*.pt"))`` (by path components); one ``scandir``
+    per folder (pathlib's glob cost ~0.2 ms per small tree)."""
+    out, stack = [], [top]
+    while stack:
+        with os.scandir(stack.pop()) as it:
+            for e in it:
+                if e.is_dir(follow_symlinks=False):
+                    stack.append(e.path)
+                elif e.name.endswith(".pt") and e.is_file():
+                    out.append((e.path, e.stat().st_size))
+    return sorted(out, key=lambda f: Path(f[0]).parts)
 
 
 def convert(item: SourceItem, options: ConvertOptions) -> Converted:

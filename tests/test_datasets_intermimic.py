@@ -170,3 +170,123 @@ def test_bad_inputs_name_file_and_field(tmp_path):
     with pytest.raises(InputError) as exc:  # a missing mesh
         im.convert(item, ConvertOptions(objects_dir=str(tmp_path)))
     assert "unknownthing" in exc.value.reason and exc.value.field == "object"
+
+
+# ------------------------------------------------------------------------ compiled split vs the numpy reference
+ALL = (NEW, NEW2, OLD, RET)
+
+
+def _blocks(t):
+    return {f: np.asarray(getattr(t, f)) for f in im.Tensor591.__dataclass_fields__}
+
+
+@pytest.mark.parametrize("parts", ALL)
+def test_compiled_split_equals_numpy_split(parts):
+    """Every block of the compiled split equals the numpy split of the same rows bit for bit (positions as the
+    file's float32, the numpy path's float64 of them), and the finger and root measures agree to 1e-12 m."""
+    fast = im._kernels()
+    if fast is None:
+        pytest.skip("numba not installed")
+    raw = im.load_tensor(fixture_path(*parts))
+    bad, skip = fast.scan_kernel(raw)
+    assert bad == 0 and skip == im.leading_zero_rows(raw) == (1 if parts is RET else 0)
+    t1, d1, r1 = im._split_compiled(fast, raw, skip, "x")
+    t0, d0, r0 = im._split_numpy(raw[skip:], "x")
+    b0, b1 = _blocks(t0), _blocks(t1)
+    for name in b0:
+        assert b1[name].shape == b0[name].shape, name
+        assert np.array_equal(b1[name].astype(b0[name].dtype), b0[name]), name
+    numpy_defect = im._finger_defect_numpy(t0.body_pos)
+    assert d1["defective"] == d0["defective"] == numpy_defect["defective"] == (parts is OLD)
+    for key in ("max_reach_m", "max_bone_std_m"):
+        assert abs(d1[key] - numpy_defect[key]) < 1e-12
+    assert abs(r1 - r0) < 1e-12 and r1 < 1e-6
+
+
+def test_compiled_hinge_angles_match_numpy_euler():
+    raw = im.load_tensor(fixture_path(*NEW)).astype(np.float64)
+    exp = raw[:, im.DOF_POS].reshape(len(raw), 51, 3)
+    ref = im.euler_xyz(R.axis_angle_to_quat(exp)).reshape(len(raw), -1).astype(np.float32)
+    got = im._hinge_angles(exp)
+    assert got.dtype == np.float32 and got.shape == (len(raw), 153)
+    ulp = np.abs(got.view(np.int32).astype(np.int64) - ref.view(np.int32).astype(np.int64))
+    assert ulp.max() <= 2  # numpy's and libm's sin/cos differ by float64 ulps, float32 rounding hides them
+
+
+def _broken(good, name):
+    """A copy of a good (T, 591) tensor with one defect, and the field its error must name."""
+    a = good.copy()
+    if name == "pad":
+        a[3, 8] = 1.0
+        return a, "columns 7:9"
+    if name == "pad2":
+        a[4, 327] = 1.0
+        return a, "columns 325:330"
+    if name == "inner_zero":
+        a[5, im.POSE_COLS] = 0.0
+        return a, "row 5"
+    if name == "root_quat":
+        a[2, 3:7] *= 1.01
+        return a, "root_rot (cols 3:7)"
+    if name == "obj_quat":
+        a[2, 321:325] *= 0.98
+        return a, "obj_rot (cols 321:325)"
+    if name == "body_quat":
+        a[7, 400] += 0.1
+        return a, "body_rot (cols 383:591)"
+    if name == "contact_human":
+        a[1, 340] = 2.0
+        return a, "contact_human (cols 331:383)"
+    if name == "contact_obj":
+        a[1, im.CONTACT_OBJ] = -1.0
+        return a, "contact_obj (col 330)"
+    a[6, 0] += 0.01  # root position off body 0
+    return a, "root_pos (cols 0:3)"
+
+
+@pytest.mark.parametrize("name", ["pad", "pad2", "inner_zero", "root_quat", "obj_quat", "body_quat",
+                                  "contact_human", "contact_obj", "root"])
+def test_compiled_and_numpy_paths_refuse_alike(name, monkeypatch):
+    """Each defect is refused naming its field, identically by the compiled and the numpy path."""
+    good = im.load_tensor(fixture_path(*NEW))[:20]
+    bad, field = _broken(good, name)
+    errors = []
+    for kernels in (im._kernels, lambda: None):
+        monkeypatch.setattr(im, "_kernels", kernels)
+        with pytest.raises(InputError) as exc:
+            im.convert_tensor(bad, "f.pt", ConvertOptions(), None, sequence_id="x")
+        errors.append((exc.value.path, exc.value.field, exc.value.reason))
+    assert errors[0][1] == field and errors[0][0] == "f.pt"
+    if name.endswith("quat"):  # |norm - 1| sums the components in another order: the same to 3 digits
+        assert errors[0][2].split("up to")[0] == errors[1][2].split("up to")[0] and errors[0][1] == errors[1][1]
+    else:
+        assert errors[0] == errors[1]
+
+
+def test_numpy_fallback_converts_alike(monkeypatch):
+    """Without the compiled kernels (numba missing) a conversion gives the same arrays (<= 2 float32 ulp)."""
+    fast = _convert(OLD, canonicalize_heading=True)
+    monkeypatch.setattr(im, "_kernels", lambda: None)
+    monkeypatch.setattr(im.R, "_numba_kernels", lambda: None)
+    slow = _convert(OLD, canonicalize_heading=True)
+    a, b = fast.sequences[0], slow.sequences[0]
+    assert a.meta.extra == b.meta.extra and fast.notes == slow.notes
+    for track in ("human", "object"):
+        for f, x in vars(getattr(a, track)).items():
+            if isinstance(x, np.ndarray):
+                y = getattr(getattr(b, track), f)
+                assert x.dtype == y.dtype and x.shape == y.shape, f
+                np.testing.assert_array_max_ulp(x, y, maxulp=2)
+    assert np.array_equal(a.contact.body, b.contact.body) and np.array_equal(a.contact.object, b.contact.object)
+
+
+def test_discover_order_and_mesh_memo(shared_fixtures):
+    src = shared_fixtures / "intermimic"
+    items = im.discover(src, ConvertOptions())
+    assert [it.path for it in items] == [str(p) for p in sorted(src.rglob("*.pt"))]
+    assert [it.key for it in items] == [f"{p.parent.name}/{p.stem}" for p in sorted(src.rglob("*.pt"))]
+    a, b = _convert(NEW).objects["intermimic:largetable"], _convert(NEW).objects["intermimic:largetable"]
+    assert a is not b and a.attrs is not b.attrs and a.extra is not b.extra  # per-sequence copies of one memo
+    a.attrs["mutated"] = 1
+    assert "mutated" not in _convert(NEW).objects["intermimic:largetable"].attrs
+    assert not a.extra["source_sample_points"].flags.writeable  # shared: read-only

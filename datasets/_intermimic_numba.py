@@ -1,0 +1,159 @@
+"""Compiled kernels (numba) behind :mod:`interprior.datasets.intermimic`: the checks and the column split of one
+(T, 591) float32 InterMimic tensor in two passes instead of ~35 small numpy reductions (a 150-frame file spent
+~2 ms in them).
+
+Imported lazily; ``intermimic`` keeps the numpy path (``split_tensor``, ``finger_defect``) as the fallback where
+numba is missing and as the reference the tests compare these kernels against.  Column blocks are those of
+``intermimic`` (formats.md §5): root pos 0:3, root quat xyzw 3:7, zeros 7:9, 51 exp-maps 9:162, 52 body
+positions 162:318, object pos 318:321 and quat xyzw 321:325, zeros 325:330, contact_obj 330, contact_human
+331:383, 52 body quats xyzw 383:591.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+#: Slots of the per-file statistics written by :func:`split_kernel` (read by ``intermimic._raise_on_stats``).
+STAT_INNER_ZERO_ROW, STAT_PAD_7_9, STAT_PAD_325_330 = 0, 1, 2  # first all-zero pose row (-1: none); 0/1 flags
+STAT_ROOT_NORM, STAT_OBJ_NORM, STAT_BODY_NORM = 3, 4, 5  # max |norm - 1| of each quaternion block
+STAT_CONTACT_HUMAN, STAT_CONTACT_OBJ = 6, 7  # 1: a label outside {-1, 0, 1} / {0, 1}
+STAT_ROOT_MISMATCH = 8  # max |root_pos - body_pos[:, 0]| (m)
+STAT_REACH, STAT_BONE_STD = 9, 10  # finger_defect: max finger-wrist distance (m), max bone-length std (m)
+NUM_STATS = 11
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _pose_row_is_zero(a, t):  # pragma: no cover - compiled
+    """Whether row ``t`` of ``a`` (T, 591) is zero in every pose and object column (0:331 and 383:591)."""
+    for j in range(331):
+        if a[t, j] != 0.0:
+            return False
+    for j in range(383, 591):
+        if a[t, j] != 0.0:
+            return False
+    return True
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def scan_kernel(a):  # pragma: no cover - compiled
+    """``(number of NaN/Inf values, number of leading all-zero pose rows)`` of a (T, 591) float32 tensor."""
+    bad = 0
+    for t in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[t, j]):
+                bad += 1
+    skip = 0
+    while skip < a.shape[0] and _pose_row_is_zero(a, skip):
+        skip += 1
+    return bad, skip
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _unit_wxyz(a, t, c, out, i):  # pragma: no cover - compiled
+    """The xyzw quaternion at columns c..c+3 of row ``t`` as float64 wxyz into ``out[i]``, divided by its norm
+    (norms <= 1e-8 left alone, as ``rotations.quat_normalize``, whose norm sums w, x, y, z in that order: the
+    same bits).  Returns ``|norm - 1|`` (``np.linalg.norm`` sums x, y, z, w: at most an ulp apart)."""
+    x, y, z, w = np.float64(a[t, c]), np.float64(a[t, c + 1]), np.float64(a[t, c + 2]), np.float64(a[t, c + 3])
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    d = n if n > 1e-8 else 1.0
+    out[i, 0] = w / d
+    out[i, 1] = x / d
+    out[i, 2] = y / d
+    out[i, 3] = z / d
+    return abs(n - 1.0)
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def finger_stats(body_pos, fingers, wrists, parents):  # pragma: no cover - compiled
+    """``intermimic.finger_defect``'s measures of body positions (T, 52, 3) m (float32 or float64): the largest
+    distance of a finger body ``fingers[f]`` from its wrist ``wrists[f]`` (max of squares, one sqrt: sqrt is
+    monotonic) and the largest population std over time of a finger bone length (to ``parents[f]``; 0 for T = 1).
+    """
+    n = body_pos.shape[0]
+    reach2, bone_std = 0.0, 0.0
+    length = np.empty(n)
+    for f in range(fingers.shape[0]):
+        fb, wb, pb = fingers[f], wrists[f], parents[f]
+        total = 0.0
+        for i in range(n):
+            r2, l2 = 0.0, 0.0
+            for k in range(3):
+                p = np.float64(body_pos[i, fb, k])
+                dr = p - np.float64(body_pos[i, wb, k])
+                dl = p - np.float64(body_pos[i, pb, k])
+                r2 += dr * dr
+                l2 += dl * dl
+            reach2 = max(reach2, r2)
+            length[i] = math.sqrt(l2)
+            total += length[i]
+        if n > 1:
+            mean = total / n
+            var = 0.0
+            for i in range(n):
+                var += (length[i] - mean) * (length[i] - mean)
+            bone_std = max(bone_std, math.sqrt(var / n))
+    return math.sqrt(reach2), bone_std
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def split_kernel(a, skip, fingers, wrists, parents, body_pos, body_quat, root_quat, obj_pos, obj_quat, dof_exp,
+                 contact_h, contact_o, stats):  # pragma: no cover - compiled
+    """Rows ``skip:`` of ``a`` (T, 591) float32 -> the named blocks (row ``t - skip``), plus the checks.
+
+    Outputs: ``body_pos`` (n, 52, 3) float32 m (as stored), ``body_quat`` (n, 52, 4), ``root_quat`` (n, 4),
+    ``obj_quat`` (n, 4) float64 unit wxyz, ``obj_pos`` (n, 3) float64 m, ``dof_exp`` (n, 51, 3) float64 exp-maps,
+    ``contact_h`` (n, 52) / ``contact_o`` (n,) int8; ``stats`` (NUM_STATS,) float64 as the ``STAT_*`` slots.
+    ``fingers``/``wrists``/``parents`` (F,): body indices of the finger bodies, their wrists and their parents.
+    """
+    n = a.shape[0] - skip
+    inner_zero, pad_a, pad_b, bad_h, bad_o = -1, False, False, False, False
+    err_root, err_obj, err_body, mismatch = 0.0, 0.0, 0.0, 0.0
+    for i in range(n):
+        t = i + skip
+        if inner_zero < 0 and _pose_row_is_zero(a, t):
+            inner_zero = i
+        pad_a |= a[t, 7] != 0.0 or a[t, 8] != 0.0
+        for j in range(325, 330):
+            pad_b |= a[t, j] != 0.0
+        err_root = max(err_root, _unit_wxyz(a, t, 3, root_quat, i))
+        err_obj = max(err_obj, _unit_wxyz(a, t, 321, obj_quat, i))
+        bq = body_quat[i]
+        for b in range(52):
+            err_body = max(err_body, _unit_wxyz(a, t, 383 + 4 * b, bq, b))
+        for j in range(156):
+            body_pos[i, j // 3, j % 3] = a[t, 162 + j]
+        for k in range(3):
+            obj_pos[i, k] = a[t, 318 + k]
+            mismatch = max(mismatch, abs(np.float64(a[t, k]) - np.float64(a[t, 162 + k])))
+        for j in range(153):
+            dof_exp[i, j // 3, j % 3] = a[t, 9 + j]
+        c = a[t, 330]
+        bad_o |= c != 0.0 and c != 1.0
+        contact_o[i] = np.int8(c)
+        for b in range(52):
+            c = a[t, 331 + b]
+            bad_h |= c != -1.0 and c != 0.0 and c != 1.0
+            contact_h[i, b] = np.int8(c)
+    reach, bone_std = finger_stats(body_pos, fingers, wrists, parents)
+    stats[STAT_INNER_ZERO_ROW] = inner_zero
+    stats[STAT_PAD_7_9], stats[STAT_PAD_325_330] = pad_a, pad_b
+    stats[STAT_ROOT_NORM], stats[STAT_OBJ_NORM], stats[STAT_BODY_NORM] = err_root, err_obj, err_body
+    stats[STAT_CONTACT_HUMAN], stats[STAT_CONTACT_OBJ] = bad_h, bad_o
+    stats[STAT_ROOT_MISMATCH], stats[STAT_REACH], stats[STAT_BONE_STD] = mismatch, reach, bone_std
+
+
+def split(a: np.ndarray, skip: int, fingers: np.ndarray, wrists: np.ndarray, parents: np.ndarray) -> tuple:
+    """Allocate the outputs of :func:`split_kernel` for rows ``skip:`` of a C-contiguous (T, 591) float32 tensor
+    ``a`` and run it; returns ``(body_pos, body_quat, root_quat, obj_pos, obj_quat, dof_exp, contact_h, contact_o,
+    stats)``."""
+    if a.dtype != np.float32 or a.ndim != 2 or a.shape[1] != 591 or not a.flags.c_contiguous:
+        raise ValueError(f"expected a C-contiguous (T, 591) float32 tensor, got {a.dtype} {a.shape}")
+    n = a.shape[0] - int(skip)
+    out = (np.empty((n, 52, 3), np.float32), np.empty((n, 52, 4)), np.empty((n, 4)), np.empty((n, 3)),
+           np.empty((n, 4)), np.empty((n, 51, 3)), np.empty((n, 52), np.int8), np.empty(n, np.int8),
+           np.empty(NUM_STATS))  # fmt: skip
+    split_kernel(a, int(skip), fingers, wrists, parents, *out)
+    return out
