@@ -97,6 +97,34 @@ def test_fused_goal_tokens_equal_torch(b, task):
     assert (goal is full) == (task == "full")  # all revealed: the masked tokens are the full ones, written once
 
 
+@pytest.mark.parametrize("b", [1, 5, 16, 17])
+def test_fused_goal_tokens_body_blocks(b):
+    """The goal kernel's log maps run in blocks of 16 bodies: fewer than one block, exactly one, one more."""
+    cur, lib, idx, masks, off = case(b, n=11, frames=30)
+    goal, full, _ = G.library_goal_tokens(cur, lib, idx, masks, off)
+    ref_goal, ref_full = G.goal_tokens(G.goal_residual(lib.index(idx), cur), masks, off)
+    torch.testing.assert_close(full, ref_full, atol=ATOL, rtol=0)
+    torch.testing.assert_close(goal, ref_goal, atol=ATOL, rtol=0)
+
+
+def test_fused_goal_tokens_propagate_nan_and_inf_as_torch():
+    """A NaN / inf state makes torch's hidden entries NaN (0 * NaN): the fused masked row is multiplied out then,
+    and the other (finite) rows are unaffected."""
+    b = 39
+    cur, lib, idx, masks, off = case(b, n=6, frames=20)
+    cur.body_pos[2, 7, 0] = float("nan")
+    cur.body_lin_vel[3, 0, 2] = float("inf")
+    idx[idx == 19] = 18
+    idx[4, 3] = 19  # a frame only env 4 reads
+    lib.body_obj_vec[19, 5, 1] = float("-inf")
+    goal, full, _ = G.library_goal_tokens(cur, lib, idx, masks, off)
+    ref_goal, ref_full = G.goal_tokens(G.goal_residual(lib.index(idx), cur), masks, off)
+    assert torch.isnan(ref_goal[2]).any() and not torch.isfinite(ref_goal[4, 3]).all()  # the case tests what it says
+    torch.testing.assert_close(full, ref_full, atol=ATOL, rtol=0, equal_nan=True)
+    torch.testing.assert_close(goal, ref_goal, atol=ATOL, rtol=0, equal_nan=True)
+    assert torch.isfinite(goal[[0, 1, 5]]).all()
+
+
 @pytest.mark.parametrize("b", [52, 39])
 def test_fused_log_map_near_pi_and_small_angles(b):
     """Relative rotations of angle ~0 (1e-8 .. 1e-3 rad) and ~pi, where the log map's branches switch."""

@@ -90,15 +90,26 @@ def _qmul(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
 
 @numba.njit(inline="always")
 def _log_rel(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
-    """``quat_to_axis_angle(quat_mul(a, quat_conjugate(b)))`` (axis * angle, rad, angle in [0, pi])."""
+    """``quat_to_axis_angle(quat_mul(a, quat_conjugate(b)))`` (axis * angle, rad, angle in [0, pi]).
+
+    Branch-free (every ``if`` is a select; :func:`_atan2_pos` and :func:`_atan_unit` written out), so that the goal
+    kernel's loop over a block of bodies vectorises; each lane computes exactly the expression of its branch."""
     w, x, y, z = _qmul(aw, ax, ay, az, bw, -bx, -by, -bz)
-    if w < _F0:
-        w, x, y, z = -w, -x, -y, -z
+    neg = w < _F0
+    w = -w if neg else w
+    x = -x if neg else x
+    y = -y if neg else y
+    z = -z if neg else z
     vn = math.sqrt(x * x + y * y + z * z)
-    if vn < _EPS_VN:
-        s = _F2 / max(w, _EPS_W)
-    else:
-        s = _F2 * _atan2_pos(vn, w) / vn  # w >= 0 here
+    le = vn <= w  # atan2(vn, w) for w >= 0: atan(vn / w), or pi / 2 - atan(w / vn)
+    t = vn / w if le else w / vn
+    big = t > _TAN_PI_8
+    u = (t - _F1) / (t + _F1)
+    t = u if big else t
+    zz = t * t
+    at = (_PI_4 if big else _F0) + ((((_A0 * zz + _A1) * zz + _A2) * zz + _A3) * zz * t + t)
+    ang = at if le else _PI_2 - at
+    s = _F2 / max(w, _EPS_W) if vn < _EPS_VN else _F2 * ang / vn
     return x * s, y * s, z * s
 
 
@@ -174,6 +185,57 @@ def _put3(row, k, x, y, z, m):  # pragma: no cover - compiled
     row[k], row[k + 1], row[k + 2] = x * m, y * m, z * m
 
 
+#: Bodies per block of the goal kernel's vectorised log-map pass (one AVX-512 register of float32).
+_BLK = 16
+
+
+@numba.njit(inline="always")
+def _log_block(qr, qc, lg):  # pragma: no cover - compiled
+    """Log map of one block: ``lg[c * _BLK + j]`` = component c of ``_log_rel(qr_j, qc_j)``, quaternion component
+    c of lane j at ``q[c * _BLK + j]``.  Constant strides and one array per role: LLVM vectorises this loop."""
+    for j in range(_BLK):
+        x, y, z = _log_rel(qr[j], qr[_BLK + j], qr[2 * _BLK + j], qr[3 * _BLK + j],
+                           qc[j], qc[_BLK + j], qc[2 * _BLK + j], qc[3 * _BLK + j])
+        lg[j], lg[_BLK + j], lg[2 * _BLK + j] = x, y, z
+
+
+@numba.njit(inline="always")
+def _masked_row(fr, mr, mh, mi, mo, nb):  # pragma: no cover - compiled
+    """The masked token ``mr`` from the full token ``fr`` (one (env, goal)): ``fr * mask`` per feature, masks
+    ``mh`` / ``mi`` (B,) / ``mo`` bool.  A finite row (always, short of a NaN / inf state) is zero-filled and only
+    the revealed bodies are copied (hidden entries +0.0; torch's ``x * 0`` gives -0.0 for negative x, which
+    compares equal); a row with a NaN / inf entry is multiplied out, so hidden entries are NaN as in torch."""
+    o_obj, o_int, o_mh, o_mo, o_mi, o_off = 12 * nb, 12 * nb + 12, 17 * nb + 12, 18 * nb + 12, 18 * nb + 13, 19 * nb + 13
+    ok = True
+    for q in range(o_mh):
+        v = fr[q]
+        ok &= v - v == _F0
+    if ok:
+        for q in range(o_mh):
+            mr[q] = _F0
+    for b in range(nb):
+        m = _F1 if mh[b] else _F0
+        i = _F1 if mi[b] else _F0
+        if not ok:
+            for q in range(12 * b, 12 * b + 12):
+                mr[q] = fr[q] * m
+            for q in range(o_int + 5 * b, o_int + 5 * b + 5):
+                mr[q] = fr[q] * i
+        else:
+            if mh[b]:
+                for q in range(12 * b, 12 * b + 12):
+                    mr[q] = fr[q]
+            if mi[b]:
+                for q in range(o_int + 5 * b, o_int + 5 * b + 5):
+                    mr[q] = fr[q]
+        mr[o_mh + b], mr[o_mi + b] = m, i
+    m = _F1 if mo else _F0
+    if not ok or mo:
+        for q in range(o_obj, o_obj + 12):
+            mr[q] = fr[q] * m
+    mr[o_mo], mr[o_off] = m, fr[o_off]
+
+
 @numba.njit(_GOAL_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                 rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
@@ -185,22 +247,37 @@ def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
     revealed); ``offsets`` (N, G) int64 frames; ``masked`` False skips the masked tokens (``goal`` is not written:
     with all-revealed masks it equals ``full``).  Equal to ``goal_tokens(goal_residual(lib[index], cur), masks,
     offsets)``: residuals Delta(y_goal, x_t) (differences; log map of q_goal q_cur^-1) in x_t's heading frame.
+
+    Per (env, goal): the body log maps first, in blocks of ``_BLK`` bodies (quaternions copied into small
+    structure-of-arrays scratch rows so the branch-free log map vectorises), then one scalar pass over the bodies
+    writing the full token row, then the masked row from it (:func:`_masked_row`).
     """
     n_env, n_goal, nb = index.shape[0], index.shape[1], bp.shape[1]
     o_obj, o_int = 12 * nb, 12 * nb + 12
     o_mh, o_mo, o_mi, o_off = 17 * nb + 12, 18 * nb + 12, 18 * nb + 13, 19 * nb + 13
+    nblk = (nb + _BLK - 1) // _BLK
+    qc = np.zeros((nblk, 4 * _BLK), np.float32)  # current body quaternions, per block (padding lanes stay 0)
+    qr = np.zeros((nblk, 4 * _BLK), np.float32)  # goal-frame body quaternions
+    lg = np.zeros((nblk, 3 * _BLK), np.float32)  # their log maps
     for n in range(n_env):
         c, s = _heading(bq[n, 0, 0], bq[n, 0, 1], bq[n, 0, 2], bq[n, 0, 3])
+        for b in range(nb):
+            for q in range(4):
+                qc[b // _BLK, q * _BLK + b % _BLK] = bq[n, b, q]
         for g in range(n_goal):
             f = index[n, g]
             fr = full[n, g]
-            mr = goal[n, g]
+            for b in range(nb):
+                for q in range(4):
+                    qr[b // _BLK, q * _BLK + b % _BLK] = rbq[f, b, q]
+            for k in range(nblk):
+                _log_block(qr[k], qc[k], lg[k])
             for b in range(nb):
                 # human: dpos, drot (log map), dlin_vel, dang_vel, each rotated into the heading frame
                 x, y = rbp[f, b, 0] - bp[n, b, 0], rbp[f, b, 1] - bp[n, b, 1]
                 p0, p1, p2 = c * x + s * y, c * y - s * x, rbp[f, b, 2] - bp[n, b, 2]
-                x, y, z = _log_rel(rbq[f, b, 0], rbq[f, b, 1], rbq[f, b, 2], rbq[f, b, 3],
-                                   bq[n, b, 0], bq[n, b, 1], bq[n, b, 2], bq[n, b, 3])
+                k, j = b // _BLK, b % _BLK
+                x, y, z = lg[k, j], lg[k, _BLK + j], lg[k, 2 * _BLK + j]
                 r0, r1, r2 = c * x + s * y, c * y - s * x, z
                 x, y = rbl[f, b, 0] - bl[n, b, 0], rbl[f, b, 1] - bl[n, b, 1]
                 l0, l1, l2 = c * x + s * y, c * y - s * x, rbl[f, b, 2] - bl[n, b, 2]
@@ -218,16 +295,6 @@ def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                 _put3(fr, ki, v0, v1, v2, _F1)
                 fr[ki + 3], fr[ki + 4] = d, e
                 fr[o_mh + b], fr[o_mi + b] = _F1, _F1
-                if masked:
-                    m = _F1 if mask_h[n, g, b] else _F0
-                    _put3(mr, k, p0, p1, p2, m)
-                    _put3(mr, k + 3, r0, r1, r2, m)
-                    _put3(mr, k + 6, l0, l1, l2, m)
-                    _put3(mr, k + 9, a0, a1, a2, m)
-                    mi = _F1 if mask_i[n, g, b] else _F0
-                    _put3(mr, ki, v0, v1, v2, mi)
-                    mr[ki + 3], mr[ki + 4] = d * mi, e * mi
-                    mr[o_mh + b], mr[o_mi + b] = m, mi
             # object: the same four 3-vectors
             x, y = rop[f, 0] - op[n, 0], rop[f, 1] - op[n, 1]
             p0, p1, p2 = c * x + s * y, c * y - s * x, rop[f, 2] - op[n, 2]
@@ -237,19 +304,13 @@ def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
             l0, l1, l2 = c * x + s * y, c * y - s * x, rol[f, 2] - ol[n, 2]
             x, y = roa[f, 0] - oa[n, 0], roa[f, 1] - oa[n, 1]
             a0, a1, a2 = c * x + s * y, c * y - s * x, roa[f, 2] - oa[n, 2]
-            off = np.float32(offsets[n, g])
             _put3(fr, o_obj, p0, p1, p2, _F1)
             _put3(fr, o_obj + 3, r0, r1, r2, _F1)
             _put3(fr, o_obj + 6, l0, l1, l2, _F1)
             _put3(fr, o_obj + 9, a0, a1, a2, _F1)
-            fr[o_mo], fr[o_off] = _F1, off
+            fr[o_mo], fr[o_off] = _F1, np.float32(offsets[n, g])
             if masked:
-                m = _F1 if mask_o[n, g] else _F0
-                _put3(mr, o_obj, p0, p1, p2, m)
-                _put3(mr, o_obj + 3, r0, r1, r2, m)
-                _put3(mr, o_obj + 6, l0, l1, l2, m)
-                _put3(mr, o_obj + 9, a0, a1, a2, m)
-                mr[o_mo], mr[o_off] = m, off
+                _masked_row(fr, goal[n, g], mask_h[n, g], mask_i[n, g], mask_o[n, g], nb)
 
 
 # ------------------------------------------------------------------------------------ tracking errors
