@@ -4,8 +4,11 @@ same compiled model, for the SMPL-X humanoid + box and the 39-body G1 + box, N =
 One env-step = one 1/30 s control step = 2 physics steps of 1/60 s.  "Per core" = env-steps per CPU-second
 (``process_time``) with one simulator thread and ``torch.set_num_threads(1)``.  References: the procedural
 walk-and-lift clip (humanoid, kinematic reference) and a recorded G1 stand-and-hold clip; actions = the reference's
-next-frame joint targets.  Raw physics steps the same model from the same states with the same targets, resetting
-at the same rate, with no observation/reward work.
+next-frame joint targets.  Raw physics steps the same model with the same targets, resetting every 90 steps, with
+no observation/reward work, twice: from the reference states (``raw``, the issue's comparison) and from RSI states
+with the env's reset noise (``raw RSI``: the noisy starts take about twice the solver iterations, and the env's own
+physics runs at that cost).  ``env physics`` is the CPU time inside ``backend.step`` during the env steps, ``env
+other`` the rest of the env step (kernels, masks, resets, Python).
 
 Targets (issue 8): env >= 80 % of raw physics throughput; observation + reward <= 5 us per env-step at N = 1024.
 
@@ -39,7 +42,7 @@ from interprior.sim.control import action_map_for
 from interprior.sim.env import EnvConfig, HoiVecEnv, observation_and_goals
 from interprior.sim.observations import observation_vector
 from interprior.sim.playback import record_rollout
-from interprior.sim.reset import MotionLibrary
+from interprior.sim.reset import MotionLibrary, noisy_reset_state
 from interprior.sim.scene import BoxObject, build_embodiment_scene
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
@@ -83,11 +86,11 @@ def torch_reward_kernels():
         RW.tracking_errors, env_mod.compute_terminations = te, ct
 
 
-def timed(fn, steps: int) -> tuple[float, float]:
-    """Best of REPEATS blocks of ``steps`` calls: (wall s, CPU s) of the block with the least CPU time (the machine
+def timed(fn, steps: int, repeats: int = REPEATS) -> tuple[float, float]:
+    """Best of ``repeats`` blocks of ``steps`` calls: (wall s, CPU s) of the block with the least CPU time (the machine
     this runs on is shared; the best block is the least disturbed one)."""
     best = (float("inf"), float("inf"))
-    for _ in range(REPEATS):
+    for _ in range(repeats):
         w0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             fn()
@@ -107,7 +110,22 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         env.step(torch.as_tensor(lib.qpos[idx][:, act], dtype=torch.float32))
 
     env_step()  # warm-up
-    env_wall, env_cpu = timed(env_step, steps)
+    # the env's own physics: CPU time inside backend.step during the timed env steps (the rest is the env's overhead)
+    phys = {"cpu": 0.0}
+    backend_step = env.backend.step
+
+    def physics_step(ctrl):
+        c0 = time.process_time()
+        backend_step(ctrl)
+        phys["cpu"] += time.process_time() - c0
+
+    env.backend.step = physics_step
+    blocks = []
+    for _ in range(REPEATS):  # as timed(), keeping the physics share of the chosen block
+        phys["cpu"] = 0.0
+        blocks.append((*timed(env_step, steps, repeats=1), phys["cpu"]))
+    env.backend.step = backend_step
+    env_wall, env_cpu, env_phys_cpu = min(blocks, key=lambda b: b[1])
     # observation + goals + reward alone, on the current state (no physics)
     state = env.read_state()
     f = env.backend.fields()
@@ -141,27 +159,37 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
     _, rew_cpu = timed(lambda: env._rewards(state, tq, qv), steps)
     with torch_reward_kernels():
         _, rew_cpu_torch = timed(lambda: env._rewards(state, tq, qv), steps)
-    # raw physics: the same model, states and targets
-    raw = MujocoCBackend(scene, n, nthread=1)
+    # raw physics: the same model and targets, from the reference states (noise-free) and, as the env starts its
+    # episodes, from RSI states with the env's reset noise (its solver works harder there: more iterations)
     starts = lib.global_index(*lib.sample_starts(n, torch.Generator().manual_seed(0))).numpy()
-    raw.set_state(np.arange(n), lib.qpos[starts], lib.qvel[starts])
-    t = {"k": 0}
+    noisy = noisy_reset_state(lib, scene, torch.as_tensor(starts), env.cfg.reset_noise, torch.Generator().manual_seed(0))
 
-    def raw_step():
-        t["k"] += 1
-        idx = np.minimum(starts + t["k"], lib.num_frames - 1)
-        raw.step(lib.qpos[idx][:, act])
-        if t["k"] % 90 == 0:
-            raw.set_state(np.arange(n), lib.qpos[starts], lib.qvel[starts])
+    def raw_case(qpos, qvel):
+        raw = MujocoCBackend(scene, n, nthread=1)
+        raw.set_state(np.arange(n), qpos, qvel)
+        t = {"k": 0}
 
-    raw_step()
-    raw_wall, raw_cpu = timed(raw_step, steps)
+        def raw_step():
+            t["k"] += 1
+            idx = np.minimum(starts + t["k"], lib.num_frames - 1)
+            raw.step(lib.qpos[idx][:, act])
+            if t["k"] % 90 == 0:
+                raw.set_state(np.arange(n), qpos, qvel)
+
+        raw_step()
+        return timed(raw_step, steps)
+
+    raw_wall, raw_cpu = raw_case(lib.qpos[starts], lib.qvel[starts])
+    _, raw_rsi_cpu = raw_case(*noisy)
     es = n * steps
     return {
         "case": name, "num_envs": n, "steps": steps,
         "raw_env_steps_per_s_per_core": es / raw_cpu, "env_env_steps_per_s_per_core": es / env_cpu,
         "env_fraction_of_raw": raw_cpu / env_cpu,
         "raw_us_per_env_step": 1e6 * raw_cpu / es, "env_us_per_env_step": 1e6 * env_cpu / es,
+        "raw_rsi_us_per_env_step": 1e6 * raw_rsi_cpu / es, "env_fraction_of_raw_rsi": raw_rsi_cpu / env_cpu,
+        "env_physics_us_per_env_step": 1e6 * env_phys_cpu / es,
+        "env_overhead_us_per_env_step": 1e6 * (env_cpu - env_phys_cpu) / es,
         "obs_reward_us_per_env_step": 1e6 * parts["kern"] / es,
         "read_state_us": 1e6 * read_cpu / es, "torch_read_state_us": 1e6 * read_cpu_torch / es,
         "obs_xt_us": 1e6 * parts["obs"] / es, "goals_us": 1e6 * parts["goal"] / es,
@@ -206,14 +234,17 @@ def main() -> None:
         rows.append(bench_case(name, *built[name], n, plan[n]))
     table = Table(title="interprior sim: env-steps/s per core and µs per env-step (1 sim thread, torch 1 thread; "
                         "kernels fused numba, 'torch' = the torch reference kernels)")
-    for col in ("case", "N", "raw mj_step /s", "env /s", "env/raw", "raw µs", "read µs", "x_t µs", "goals µs",
+    for col in ("case", "N", "raw mj_step /s", "env /s", "env/raw", "raw µs", "env/raw RSI", "raw RSI µs",
+                "env physics µs", "env other µs", "read µs", "x_t µs", "goals µs",
                 "reward µs", "all kernels µs", "goals µs (full)", "torch read µs", "torch x_t µs", "torch goals µs",
                 "torch reward µs", "torch all µs"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["case"], str(r["num_envs"]), f"{r['raw_env_steps_per_s_per_core']:,.0f}",
                       f"{r['env_env_steps_per_s_per_core']:,.0f}", f"{100 * r['env_fraction_of_raw']:.0f} %",
-                      f"{r['raw_us_per_env_step']:.0f}", f"{r['read_state_us']:.1f}", f"{r['obs_xt_us']:.1f}",
+                      f"{r['raw_us_per_env_step']:.0f}", f"{100 * r['env_fraction_of_raw_rsi']:.0f} %",
+                      f"{r['raw_rsi_us_per_env_step']:.0f}", f"{r['env_physics_us_per_env_step']:.0f}",
+                      f"{r['env_overhead_us_per_env_step']:.1f}", f"{r['read_state_us']:.1f}", f"{r['obs_xt_us']:.1f}",
                       f"{r['goals_us']:.1f}", f"{r['reward_us']:.1f}", f"{r['obs_reward_us_per_env_step']:.1f}",
                       f"{r['goals_task_full_us']:.1f}", f"{r['torch_read_state_us']:.1f}",
                       f"{r['torch_obs_xt_us']:.1f}", f"{r['torch_goals_us']:.1f}", f"{r['torch_reward_us']:.1f}",
