@@ -155,10 +155,44 @@ class FkResult:
     root_jr: torch.Tensor
 
 
-def forward(tree: KinematicTree, x: torch.Tensor, root_ref: torch.Tensor) -> FkResult:
+_KIN = None
+
+
+def compiled_kernels():
+    """:mod:`interprior.retarget._kin_numba`, or None when numba is unavailable or disabled
+    (``INTERPRIOR_NO_NUMBA=1``)."""
+    global _KIN
+    if _KIN is None:
+        import os
+
+        if os.environ.get("INTERPRIOR_NO_NUMBA"):
+            return None
+        try:
+            from interprior.retarget import _kin_numba
+        except ImportError:  # numba missing: torch path
+            _KIN = False
+        else:
+            _KIN = _kin_numba
+    return _KIN or None
+
+
+def _np(a, dtype) -> np.ndarray:
+    return np.ascontiguousarray(a.numpy() if isinstance(a, torch.Tensor) else a, dtype=dtype)
+
+
+def forward(tree: KinematicTree, x: torch.Tensor, root_ref: torch.Tensor, compiled: bool = False) -> FkResult:
     """Forward kinematics of ``x (N, 6+D)`` (see module docstring) with reference root rotations
-    ``root_ref (N,3,3)``.  Loops over the B bodies (tree depth), vectorised over the N frames."""
+    ``root_ref (N,3,3)``.  Loops over the B bodies (tree depth), vectorised over the N frames; ``compiled``: the
+    numba kernel (:mod:`interprior.retarget._kin_numba`, one pass per frame in float64, outputs in ``x``'s dtype;
+    the torch loop when numba is unavailable)."""
+    kern = compiled_kernels() if compiled and not x.requires_grad else None
     n, nb, nd = x.shape[0], len(tree.body_names), tree.num_dofs
+    if kern is not None:
+        dt = np.float32 if x.dtype == torch.float32 else np.float64
+        out = [torch.empty(s, dtype=x.dtype) for s in ((n, nb, 3), (n, nb, 3, 3), (n, nd, 3), (n, nd, 3), (n, 3, 3))]
+        kern.forward_kernel(_np(x, dt), _np(root_ref, dt), tree.parent, _np(tree.pos, dt), _np(tree.rot, dt),
+                            _np(tree.axis, dt), _np(tree.anchor, dt), tree.dof, *(o.numpy() for o in out))  # fmt: skip
+        return FkResult(*out)
     rotvec = x[:, 3:6]
     pos = [None] * nb
     rot = [None] * nb
@@ -183,11 +217,19 @@ def forward(tree: KinematicTree, x: torch.Tensor, root_ref: torch.Tensor) -> FkR
                     right_jacobian(rotvec))  # fmt: skip
 
 
-def points_world(fk: FkResult, body: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
+def points_world(fk: FkResult, body: torch.Tensor, local: torch.Tensor, compiled: bool = False) -> torch.Tensor:
     """World positions (N,K,3) m of K points given by ``body (K,)`` indices and ``local (K,3)`` m offsets.
 
     Many points sorted by body (the collision samples) go body by body, one batched matmul each, instead of
-    gathering an (N,K,3,3) rotation array (measured 3x faster for 468 samples x 1,981 frames)."""
+    gathering an (N,K,3,3) rotation array (measured 3x faster for 468 samples x 1,981 frames); ``compiled``: one
+    numba pass (:func:`interprior.retarget._kin_numba.points_kernel`), the torch path without numba."""
+    kern = compiled_kernels() if compiled and not fk.pos.requires_grad else None
+    if kern is not None:
+        dt = np.float32 if fk.pos.dtype == torch.float32 else np.float64
+        out = torch.empty(fk.pos.shape[0], len(body), 3, dtype=fk.pos.dtype)
+        kern.points_kernel(_np(fk.pos, dt), _np(fk.rot, dt), _np(body, np.int64), _np(local.to(fk.pos.dtype), dt),
+                           out.numpy())  # fmt: skip
+        return out
     if len(body) >= 64 and bool((body[1:] >= body[:-1]).all()):
         ub, cnt = torch.unique_consecutive(body, return_counts=True)
         n = fk.pos.shape[0]

@@ -28,17 +28,17 @@ PIN_FRAMES = 2  # pinned border frames per side (second differences reach two fr
 PIN_WEIGHT = 30.0  # per variable (m or rad); squared 900 against smoothness weights of ~2
 
 
-def frame_clearance(tree: K.KinematicTree, prob, x: torch.Tensor, frames: torch.Tensor | None = None
-                    ) -> torch.Tensor:
+def frame_clearance(tree: K.KinematicTree, prob, x: torch.Tensor, frames: torch.Tensor | None = None,
+                    compiled: bool = False) -> torch.Tensor:
     """``(M,)`` m: least clearance ``sdf(centre) - radius`` over the collision samples of each frame of ``x``
     (``frames (M,)`` sorted frame indices, default all) against the problem's object (+inf where no sample is
-    within the object's bounding sphere)."""
+    within the object's bounding sphere); ``compiled``: numba FK (:func:`interprior.retarget.kinematics.forward`)."""
     from interprior.retarget.solver import _radius, near_object
 
     f = torch.arange(len(x)) if frames is None else frames
     rad = _radius(prob)
-    fk = K.forward(tree, x[f], prob.root_ref[f])
-    pc = K.points_world(fk, prob.col_body, prob.col_local)
+    fk = K.forward(tree, x[f], prob.root_ref[f], compiled)
+    pc = K.points_world(fk, prob.col_body, prob.col_local, compiled)
     local = (pc - prob.obj_pos[f, None]) @ prob.obj_rot[f]
     near = near_object(dataclasses.replace(prob, obj_box=None if prob.obj_box is None else prob.obj_box[f]), local,
                        rad)
@@ -116,9 +116,10 @@ def refine_object(tree: K.KinematicTree, prob, cfg, x: torch.Tensor, anchors: to
     from interprior.retarget.solver import _solve
 
     sub_cfg = dataclasses.replace(cfg, iterations=cfg.refine_iterations, warmup_iterations=0,
-                                  object_in_warmup=True, object_step=cfg.refine_object_step)  # fmt: skip
+                                  object_in_warmup=True, object_step=cfg.refine_object_step,
+                                  dof_speed=cfg.refine_dof_speed, w_dof_speed=cfg.refine_w_dof_speed)  # fmt: skip
     log = {"frames": [], "clearance_before": None, "clearance_after": None}
-    clear = frame_clearance(tree, prob, x)
+    clear = frame_clearance(tree, prob, x, compiled=cfg.kernels)
     log["clearance_before"] = float(clear.min())
     for rnd in range(cfg.refine_rounds):
         bad = clear < cfg.refine_below
@@ -139,22 +140,25 @@ def refine_object(tree: K.KinematicTree, prob, cfg, x: torch.Tensor, anchors: to
         x = x.clone()
         x[idx[keep]] = xs[keep]
         log["frames"].append(int(keep.sum()))
-        clear[idx[keep]] = frame_clearance(tree, prob, x, idx[keep])  # only the refined frames changed
+        clear[idx[keep]] = frame_clearance(tree, prob, x, idx[keep], cfg.kernels)  # only the refined frames changed
     log["clearance_after"] = float(clear.min())
     return x, log
 
 
 # ------------------------------------------------------------------------------------------ hard floor
-def lift_above_floor(tree: K.KinematicTree, x: torch.Tensor, prob, radius: int = 4) -> tuple:
-    """Hard floor: raise the root of every frame whose lowest collision sample is below z = 0 by that depth,
+def lift_above_floor(tree: K.KinematicTree, x: torch.Tensor, prob, radius: int = 4, compiled: bool = False,
+                     clearance: float = 0.0) -> tuple:
+    """Hard floor: raise the root of every frame whose lowest collision sample is below z = ``clearance`` m by that
+    depth,
     through a running max (+-``radius`` frames) and a centred mean (+-radius/2) so the correction is smooth and
-    still at least the depth on every frame.  Never crosses a sequence start.  Returns (x, lift (T,) m)."""
+    still at least the depth on every frame.  Never crosses a sequence start.  ``compiled``: numba FK.
+    Returns (x, lift (T,) m)."""
     from interprior.retarget.solver import _radius
 
     T = x.shape[0]
-    fk = K.forward(tree, x, prob.root_ref)
+    fk = K.forward(tree, x, prob.root_ref, compiled)
     low = (fk.pos[:, prob.col_body, 2] + (fk.rot[:, prob.col_body, 2, :] * prob.col_local).sum(-1) - _radius(prob)).min(1).values  # swept-sphere clearance
-    need = torch.clamp(-low, min=0)
+    need = torch.clamp(clearance - low, min=0)
     if not bool((need > 0).any()):
         return x, need
     seq = torch.zeros(T, dtype=torch.int64)

@@ -63,13 +63,21 @@ class SolverConfig:
     max_step: float = 0.6  # rad/m per frame and iteration (trust region)
     limit_margin: float = 1e-4  # rad inside the joint range
     w_limit: float = 3.0
+    dof_speed: float = 0.2  # rad per frame (6 rad/s at 30 Hz): one-sided joint-speed rows beyond it (0 weight = off)
+    w_dof_speed: float = 0.0  # main solve
+    refine_dof_speed: float = 0.15  # the same in the object refinement's windows (interprior.retarget.refine)
+    refine_w_dof_speed: float = 3.0
     limit_band: float = 0.02  # rad
     floor_projection: bool = True  # final hard floor: lift frames whose lowest collision sample is below z = 0
+    # m: the hard floor's target height.  The projection works on float32 solver samples and the output is stored in
+    # float32 (6e-8 m resolution at 1 m), so a sample lifted to exactly 0 reads 1-2e-7 m below the floor in the
+    # metric's float64 FK; 1 um keeps the stored result on or above the floor.
+    floor_clearance: float = 1e-6
     cg_iterations: int = 15  # PCG iterations per Gauss-Newton step (8 during the warm-up)
     refine_rounds: int = 4  # sparse object refinement rounds (interprior.retarget.refine), 0 = off
     refine_iterations: int = 4  # Gauss-Newton iterations per round, only on frames still inside the object
     refine_below: float = -0.001  # m: frames whose least sample clearance is below this are refined
-    refine_pad: int = 1  # free frames on each side of a refined frame (2: 9 % slower, same penetration)
+    refine_pad: int = 4  # free frames on each side of a refined frame (1 until the joint-speed rows; see docs)
     refine_reseed: bool = True  # restart refined frames from the interpolation of their clean neighbours
     refine_object_step: float = 0.02  # m: the step guard (object_step) during the refinement only
     refine_relax_after: int = 2  # from this round on, frames still inside drop their hand-contact target
@@ -146,8 +154,10 @@ def smoothness_weights(T: int, wv: float, wa: float, starts: np.ndarray | None =
 
 
 def _smooth_diag(mv: np.ndarray, ma: np.ndarray, T: int) -> np.ndarray:
-    """Diagonal ``(T,)`` of the smoothness matrix ``D1' diag(mv) D1 + D2' diag(ma) D2``."""
-    d = np.zeros(T)
+    """Diagonal ``(T,)`` of the smoothness matrix ``D1' diag(mv) D1 + D2' diag(ma) D2``; ``(T, n)`` when the
+    first-difference weights are per variable, ``mv (T-1, n)``."""
+    d = np.zeros((T,) + mv.shape[1:])
+    ma = ma[:, None] if d.ndim == 2 and ma.ndim == 1 else ma
     d[:-1] += mv
     d[1:] += mv
     if T >= 3:
@@ -161,7 +171,7 @@ def _smooth_grad(x, mv, ma):
     """``S x`` (numpy or torch ``x (T, n)``) for the smoothness matrix of :func:`_smooth_diag`."""
     g = x * 0
     if x.shape[0] >= 2:
-        v = (x[1:] - x[:-1]) * mv[:, None]
+        v = (x[1:] - x[:-1]) * (mv[:, None] if mv.ndim == 1 else mv)
         g[1:] += v
         g[:-1] -= v
     if x.shape[0] >= 3:
@@ -188,7 +198,9 @@ def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol
     T, n, _ = H.shape
     dt = H.dtype
     g, mv, ma = g.astype(dt), mv.astype(dt), ma.astype(dt)
-    P = torch.from_numpy((H + _smooth_diag(mv, ma, T)[:, None, None].astype(dt) * np.eye(n, dtype=dt)).astype(np.float32))
+    sd = _smooth_diag(mv, ma, T).astype(dt)
+    sd = sd[:, None] if sd.ndim == 1 else sd  # (T, n)
+    P = torch.from_numpy((H + sd[..., None] * np.eye(n, dtype=dt)).astype(np.float32))
     # float32 inverse of the per-frame blocks (a preconditioner needs no more): torch's batched Cholesky and
     # inverse, then numpy's batched mat-vec (measured fastest of np.linalg.inv / cholesky_solve / bmm here)
     Pinv = torch.cholesky_inverse(torch.linalg.cholesky(P)).numpy()
@@ -261,7 +273,7 @@ def solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[torc
         if cfg.floor_projection:
             from interprior.retarget.refine import lift_above_floor
 
-            x, lift = lift_above_floor(tree_c, x, prob_c)
+            x, lift = lift_above_floor(tree_c, x, prob_c, compiled=cfg.kernels, clearance=cfg.floor_clearance)
         log.update(floor_lift_max_m=float(lift.max()) if len(x) else 0.0, floor_lift_frames=int((lift > 0).sum()))
         return x.to(torch.float64), log
     finally:
@@ -314,15 +326,15 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
     cg: list[int] = []
     obj_log: list[tuple[int, float]] = []
     for _it in range(cfg.iterations):
-        fk = K.forward(tree, x, prob.root_ref)
+        fk = K.forward(tree, x, prob.root_ref, cfg.kernels)
         ne = NormalEquations(tree, fk, cfg.kernels)
         # keypoints
-        pk = K.points_world(fk, prob.kp_body, prob.kp_local)
+        pk = K.points_world(fk, prob.kp_body, prob.kp_local, cfg.kernels)
         ne.points(pk, prob.kp_body, prob.targets, (cfg.w_keypoint * prob.kp_w)[None])
         # stance: sole points planted and on the floor (z = 0).  The anchor of each stance run is the run mean
         # of the sole points after the warm-up iterations (feet then follow the scaled source feet), frozen so
         # the rest is a fixed-target least-squares problem.
-        ps = K.points_world(fk, sole_body, sole_local).reshape(T, nf, ns, 3)
+        ps = K.points_world(fk, sole_body, sole_local, cfg.kernels).reshape(T, nf, ns, 3)
         if anchors is None and _it == cfg.warmup_iterations:
             anchors = _stance_anchors(ps, run, prob.stance_drift)
         if anchors is not None:
@@ -332,7 +344,7 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         full = _it >= cfg.warmup_iterations  # warm-up: keypoints, hands and priors only
         # floor: every collision point above z = 0 (sparse active set)
         obj_on = prob.sdf is not None and (full or cfg.object_in_warmup)
-        pc = K.points_world(fk, prob.col_body, prob.col_local) if (full or obj_on) else None
+        pc = K.points_world(fk, prob.col_body, prob.col_local, cfg.kernels) if (full or obj_on) else None
         if full:
             tt, pp = torch.nonzero(pc[..., 2] < rad, as_tuple=True)
             ez = torch.zeros(len(tt), 3, dtype=DT)
@@ -390,12 +402,13 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         ne.add_diag(slice(6, n), cfg.w_dof_prior * x[:, 6:], torch.full_like(x[:, 6:], cfg.w_dof_prior))
         ne.add_diag(slice(3, 6), cfg.w_rot_prior * x[:, 3:6], torch.full_like(x[:, 3:6], cfg.w_rot_prior))
         xd = x.to(torch.float64)
-        sg = _smooth_grad(xd, mv_t, ma_t)
-        log.append(ne.cost + float((xd * sg).sum()))
+        mv_it, vel_g, vel_cost = _dof_speed_rows(xd, mv, cfg)
+        sg = _smooth_grad(xd, mv_t if mv_it is mv else torch.from_numpy(mv_it), ma_t) + vel_g
+        log.append(ne.cost + vel_cost + float((xd * sg).sum()))
         ne.finish()
         H = ne.H
         H.diagonal(dim1=1, dim2=2).add_(cfg.damping)
-        d, cg_it = _solve_pcg(H.numpy(), (ne.g.to(torch.float64) + sg).numpy(), mv, ma,
+        d, cg_it = _solve_pcg(H.numpy(), (ne.g.to(torch.float64) + sg).numpy(), mv_it, ma,
                               max_iter=cfg.cg_iterations if full else 8)
         d = torch.from_numpy(d).to(DT)
         cg.append(cg_it)
@@ -408,6 +421,32 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         x[:, 6:] = torch.maximum(torch.minimum(x[:, 6:], hi), lo)
     anchor = torch.stack(anchors, 1) if anchors is not None else None
     return x, {"cost": log, "cg_iterations": cg, "object_rows_min_clearance": obj_log, "stance_anchor": anchor}
+
+
+def _dof_speed_rows(x: torch.Tensor, mv: np.ndarray, cfg: SolverConfig) -> tuple[np.ndarray, torch.Tensor, float]:
+    """One-sided joint-speed rows ``w (dq - clamp(dq, -v, v))`` on the per-frame dof differences ``dq`` of
+    ``x (T, n)`` float64 beyond ``v = cfg.dof_speed`` rad/frame (never across a sequence start, where ``mv`` is 0).
+    They are first differences, so they join the smoothness operator: returns the per-variable first-difference
+    weights ``(T-1, n)`` (``mv`` itself when no row is active), the constant part of their gradient ``(T, n)`` and
+    their cost.  Measured on the benchmark clips: the sparse object refinement moves an arm by up to 1 rad
+    inside a window pinned at its borders, and without these rows that transition happened within 2-3 frames
+    (11 rad/s peaks)."""
+    T, n = x.shape
+    zero = torch.zeros(T, n, dtype=x.dtype)
+    if cfg.w_dof_speed <= 0 or T < 2:
+        return mv, zero, 0.0
+    dq = x[1:, 6:] - x[:-1, 6:]
+    lim = dq.clamp(-cfg.dof_speed, cfg.dof_speed)
+    act = (dq != lim) & torch.from_numpy(mv > 0)[:, None]
+    if not bool(act.any()):
+        return mv, zero, 0.0
+    w2 = cfg.w_dof_speed**2
+    wv = np.repeat(mv[:, None], n, 1)
+    wv[:, 6:] += w2 * act.numpy()
+    c = torch.where(act, lim, torch.zeros_like(lim)) * w2  # gradient of w2 (dq - lim)^2 / 2 minus its dq part
+    zero[1:, 6:] -= c
+    zero[:-1, 6:] += c
+    return wv, zero, float((w2 * torch.where(act, dq - lim, torch.zeros_like(dq)) ** 2).sum())
 
 
 def box_distance(q: torch.Tensor, half: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

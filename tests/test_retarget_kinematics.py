@@ -104,3 +104,20 @@ def test_right_jacobian_first_order():
     rhs = K.so3_exp(v) @ K.so3_exp((K.right_jacobian(v) @ dv[..., None])[..., 0])
     assert (lhs - rhs).abs().max() < 1e-11
     assert torch.allclose(K.right_jacobian(torch.zeros(1, 3, dtype=torch.float64)), torch.eye(3, dtype=torch.float64))
+
+
+def test_compiled_forward_and_points_equal_the_torch_path(g1):
+    if K.compiled_kernels() is None:
+        pytest.skip("numba kernels unavailable")
+    _, tree = g1
+    x, ref = _random_x(tree, 7, seed=5)
+    x[0, 3:6] = 0.0  # small-angle branch of the right Jacobian
+    a, b = K.forward(tree, x, ref, compiled=True), K.forward(tree, x, ref)
+    for f in ("pos", "rot", "axis_w", "anchor_w", "root_jr"):
+        assert torch.allclose(getattr(a, f), getattr(b, f), atol=1e-12), f
+    body = torch.tensor([0, 6, 6, 15, 29])
+    local = torch.tensor(np.random.default_rng(6).normal(size=(5, 3)) * 0.1)
+    assert torch.allclose(K.points_world(a, body, local, compiled=True), K.points_world(b, body, local), atol=1e-12)
+    # float32 state: the kernel computes in float64 and returns float32
+    a32 = K.forward(K.tree_as(tree, torch.float32), x.float(), ref.float(), compiled=True)
+    assert a32.pos.dtype == torch.float32 and torch.allclose(a32.pos.double(), b.pos, atol=1e-5)

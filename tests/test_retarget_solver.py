@@ -147,3 +147,24 @@ def test_floor_projection_is_hard_and_smooth(robot):
     step = (lift[1:] - lift[:-1]).abs()
     step[14] = 0  # frame 15 starts another sequence: no smoothing across it
     assert lift[0] < lift[12] and step[:3].max() < 1e-9 and step.max() < 0.03  # flat, then a ramp over frames
+
+
+def test_dof_speed_rows_hand_values_and_sequence_starts():
+    T, n = 5, 8
+    x = torch.zeros(T, n, dtype=torch.float64)
+    x[1:, 6] = 0.5  # dof 0 jumps 0.5 rad between frames 0 and 1 (limit 0.2: 0.3 over)
+    x[3:, 7] = -0.3  # dof 1 jumps at frame 3, where a new sequence starts: never a row
+    mv, _ = SV.smoothness_weights(T, 0.2, 1.5, starts=np.array([0, 3]))
+    cfg = SV.SolverConfig(dof_speed=0.2, w_dof_speed=2.0)
+    wv, g_const, cost = SV._dof_speed_rows(x, mv, cfg)
+    assert wv.shape == (T - 1, n) and wv[0, 6] == pytest.approx(mv[0] + 4.0)
+    assert np.allclose(np.delete(wv, 6, 1), mv[:, None]) and np.allclose(wv[1:, 6], mv[1:])  # only that entry
+    assert cost == pytest.approx(4.0 * 0.3**2)
+    # full gradient of the rows (first differences with the new weights + constant part) = w^2 (dq - limit) D1'
+    grad = SV._smooth_grad(x, torch.from_numpy(wv), torch.zeros(T - 2, dtype=torch.float64)) + g_const
+    base = SV._smooth_grad(x, torch.from_numpy(mv), torch.zeros(T - 2, dtype=torch.float64))
+    extra = (grad - base).numpy()
+    assert extra[1, 6] == pytest.approx(4.0 * 0.3) and extra[0, 6] == pytest.approx(-4.0 * 0.3)
+    assert np.abs(np.delete(extra, 6, 1)).max() < 1e-12 and np.abs(extra[2:, 6]).max() < 1e-12
+    # inactive: the smoothness weights come back unchanged
+    assert SV._dof_speed_rows(x * 0.1, mv, cfg)[0] is mv
