@@ -72,18 +72,18 @@ REPEATS = 3
 
 @contextlib.contextmanager
 def torch_reward_kernels():
-    """Within: the env's reward + terminations run their torch reference code (``rewards.tracking_errors`` and
-    ``terminations.compute_terminations`` with ``fused=False``) instead of the fused numba distances."""
+    """Within: the env's reward + terminations run their torch reference code (``rewards.tracking_reward`` and
+    ``terminations.compute_terminations`` with ``fused=False``) instead of the fused numba kernels."""
     import interprior.sim.env as env_mod
     from interprior.sim import rewards as RW
 
-    te, ct = RW.tracking_errors, env_mod.compute_terminations
-    RW.tracking_errors = functools.partial(te, fused=False)
+    tr, ct = RW.tracking_reward, env_mod.compute_terminations
+    RW.tracking_reward = functools.partial(tr, fused=False)
     env_mod.compute_terminations = functools.partial(ct, fused=False)
     try:
         yield
     finally:
-        RW.tracking_errors, env_mod.compute_terminations = te, ct
+        RW.tracking_reward, env_mod.compute_terminations = tr, ct
 
 
 def timed(fn, steps: int, repeats: int = REPEATS) -> tuple[float, float]:

@@ -274,9 +274,9 @@ def test_env_rewards_with_fused_tracking_equal_torch(g1_env, monkeypatch):
     env.missing = missing
     import interprior.sim.env as E
 
-    orig, orig_term = RW.tracking_errors, E.compute_terminations
-    monkeypatch.setattr(RW, "tracking_errors", lambda s, r: orig(s, r, fused=False))
-    monkeypatch.setattr(E, "compute_terminations", lambda *a: orig_term(*a, fused=False))
+    orig, orig_term = RW.tracking_reward, E.compute_terminations
+    monkeypatch.setattr(RW, "tracking_reward", lambda *a, **k: orig(*a, **k, fused=False))
+    monkeypatch.setattr(E, "compute_terminations", lambda *a, **k: orig_term(*a, **k, fused=False))
     rew_t, term_t, parts_t = env._rewards(st, tq, qv)
     torch.testing.assert_close(rew_f, rew_t, atol=1e-5, rtol=1e-5)
     assert all(torch.equal(term_f[k], term_t[k]) for k in term_t)
@@ -297,7 +297,7 @@ def test_fused_termination_distances_equal_torch(b):
     kb = key.float()
     want = [(vec_norm(sim.body_pos - ref.body_pos) * kb).sum(-1) / kb.sum(), vec_norm(sim.obj_pos - ref.obj_pos),
             vec_norm(sim.body_obj_vec).mean(-1), vec_norm(ref.body_obj_vec).mean(-1)]
-    for got, w in zip(fe, want, strict=True):
+    for got, w in zip(fe[:4], want, strict=True):
         torch.testing.assert_close(got, w, atol=1e-5, rtol=1e-5)
     # the flags and the counter through compute_terminations, with thresholds that split the batch
     g = torch.Generator().manual_seed(5)
@@ -318,3 +318,78 @@ def test_fused_termination_distances_equal_torch(b):
     none = torch.zeros(b, dtype=torch.bool)
     assert torch.equal(T._fused_errors(sim, ref, none)[0], torch.zeros(40))
     assert T._fused_errors(sim, ref, key[:-1]) is None  # a mask of another embodiment: the torch code decides
+
+
+def library_case(n: int, b: int, frames: int, seed: int):
+    """Simulated states (n,), a reference library (frames,) with labels (frames, B) and each env's frame (n,)."""
+    from tests.test_sim_fused import random_state
+
+    g = torch.Generator().manual_seed(seed)
+    sim, lib = random_state((n,), b, g), random_state((frames,), b, g)
+    ridx = torch.randint(0, frames, (n,), generator=g)
+    lib.body_pos[ridx] = sim.body_pos + 0.2 * torch.randn(sim.body_pos.shape, generator=g)  # errors near thresholds
+    labels = torch.randint(-1, 2, (frames, b), generator=g).float()
+    return sim, lib, labels, ridx
+
+
+@pytest.mark.parametrize("b", [52, 39])
+def test_fused_rewards_read_the_library_by_index(b):
+    """tracking_reward / tracking_errors / compute_terminations with ``ref_index``: the kernels read library frames in
+    place and equal the torch code on the gathered reference (contact errors and hand criteria included)."""
+    from interprior.sim import rewards as RW
+    from interprior.sim import terminations as T
+
+    sim, lib, labels, ridx = library_case(29, b, 60, seed=b)
+    sim.contact[:5] = 0.0  # envs whose hands touch nothing: missing hand contacts where the reference has one
+    ref, lab = lib.index(ridx), labels[ridx]
+    hand = torch.zeros(b, dtype=torch.bool)
+    hand[:6] = True
+    hands = torch.zeros(2, b, dtype=torch.bool)
+    hands[0, :3], hands[1, 3:6] = True, True
+    want = RW.tracking_reward(sim, ref, lab, hand, fused=False)
+    for got in (RW.tracking_reward(sim, lib, labels, hand, ref_index=ridx), RW.tracking_reward(sim, ref, lab, hand),
+                RW.tracking_reward(sim, lib, labels, hand, ref_index=ridx, fused=False)):
+        for k in want:
+            torch.testing.assert_close(got[k], want[k], atol=1e-6, rtol=1e-5, msg=lambda m, k=k: f"{k}: {m}")
+    e_t = RW.tracking_errors(sim, ref, fused=False)
+    e_f = RW.tracking_errors(sim, lib, ref_index=ridx)
+    assert e_f.keys() == e_t.keys()
+    for k in e_t:
+        torch.testing.assert_close(e_f[k], e_t[k], atol=1e-5, rtol=1e-5)
+    c = RW.contact_errors(sim.contact, lab, hand)  # the fused contact-graph errors are exact (sums of 0/1 terms)
+    got = RW._fused_tracking(sim, lib, ridx, labels, hand)
+    for k in ("hand", "other", "all"):
+        assert torch.equal(got["contact_" + k], c[k]), k
+    key = torch.rand(b, generator=torch.Generator().manual_seed(1)) < 0.5
+    counter = torch.randint(0, 12, (29,), generator=torch.Generator().manual_seed(2))
+    cfg = T.TerminationConfig(max_body_error=0.3, max_interaction_ratio=1.0, max_missing_hand_contact=5)
+    out_t, cnt_t = T.compute_terminations(sim, ref, lab, hands, key, counter, cfg, fused=False)
+    out_f, cnt_f = T.compute_terminations(sim, lib, labels, hands, key, counter, cfg, ref_index=ridx)
+    assert torch.equal(cnt_f, cnt_t)
+    for k in out_t:
+        assert torch.equal(out_f[k], out_t[k]), k
+    assert 0 < int(T.missing_hand_contact(sim.contact, lab, hands).sum()) < 29  # the case has both outcomes
+    assert 0 < int(out_t["body"].sum()) < 29
+
+
+def test_fused_reward_hand_computed_contact_errors_and_bounds():
+    """Hand-computed contact errors through the fused kernel, and out-of-range frames raise (no wild reads)."""
+    from interprior.sim import rewards as RW
+    from interprior.sim import terminations as T
+
+    sim, lib, labels, ridx = library_case(2, 4, 3, seed=0)
+    labels[:] = torch.tensor([1.0, -1.0, 0.0, 1.0])  # body 2 unknown
+    sim.contact[:] = torch.tensor([[1.0, 1.0, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    hand = torch.tensor([True, True, False, False])
+    got = RW._fused_tracking(sim, lib, ridx, labels, hand)
+    # env 0: hand errors |1-1|, |1-0| -> 1/2; other: body 3 |0-1| -> 1/1; all 2/3.  env 1: 1/2, 1/1, 2/3
+    torch.testing.assert_close(got["contact_hand"], torch.tensor([0.5, 0.5]), atol=0, rtol=0)
+    torch.testing.assert_close(got["contact_other"], torch.tensor([1.0, 1.0]), atol=0, rtol=0)
+    torch.testing.assert_close(got["contact_all"], torch.tensor([2 / 3, 2 / 3]), atol=1e-7, rtol=0)
+    fe = T._fused_errors(sim, lib, torch.ones(4, dtype=torch.bool), labels, hand[None], ridx)
+    assert fe[4].tolist() == [0.0, 1.0] and fe[5].tolist() == [1.0, 1.0]  # env 1's hand touches nothing
+    with pytest.raises(IndexError):
+        RW.tracking_errors(sim, lib, ref_index=torch.tensor([0, 3]))
+    with pytest.raises(IndexError):
+        T.compute_terminations(sim, lib, labels, hand, hand, torch.zeros(2, dtype=torch.long),
+                               ref_index=torch.tensor([-1, 0]))

@@ -170,16 +170,28 @@ def state_arrays(state: HoiState) -> tuple[np.ndarray, ...] | None:
     return tuple(out)
 
 
-def fused_state_pair(sim: HoiState, ref: HoiState):
-    """``(kernels, sim arrays, ref arrays)`` for a fused kernel over a simulated and a reference state of one batch
-    shape (N,) (see :func:`state_arrays`), or None where the fused kernels do not apply (no numba, other leading
-    dims, broadcasting or mismatched states, non-float32 / GPU / grad tensors): the caller runs its torch code."""
-    k = fused_kernels() if sim.obj_pos.ndim == 2 else None
+def fused_state_pair(sim: HoiState, ref: HoiState, ref_index: torch.Tensor | None = None):
+    """``(sim arrays, ref arrays, ridx)`` for a fused reward kernel (:mod:`interprior.sim._fused_reward`) over a
+    simulated state (N,) and a reference: with ``ref_index`` (N,) int64, frames of a reference library ``ref`` (F,)
+    (read in place, no gather); else ``ref`` (N,) itself (``ridx = arange(N)``).  None where the fused kernels do
+    not apply (no numba, other leading dims, broadcasting or mismatched states, non-float32 / GPU / grad tensors): the
+    caller runs its torch code.  Raises IndexError for frames outside [0, F) (the kernels do not bounds-check)."""
+    k = fused_kernels() if sim.obj_pos.ndim == 2 and ref.obj_pos.ndim == 2 else None
     sa = state_arrays(sim) if k is not None else None
     ra = state_arrays(ref) if sa is not None else None
-    if ra is None or ra[0].shape != sa[0].shape:
+    if ra is None or ra[0].shape[1:] != sa[0].shape[1:]:
         return None
-    return k, sa, ra
+    n = sa[0].shape[0]
+    if ref_index is None:
+        if ra[0].shape[0] != n:
+            return None
+        return sa, ra, np.arange(n, dtype=np.int64)
+    if tuple(ref_index.shape) != (n,) or ref_index.device.type != "cpu":
+        return None
+    ridx = np.ascontiguousarray(ref_index.numpy(), dtype=np.int64)
+    if n and (int(ridx.min()) < 0 or int(ridx.max()) >= ra[0].shape[0]):
+        raise IndexError(f"reference frame index out of range [0, {ra[0].shape[0]})")
+    return sa, ra, ridx
 
 
 def observation_vector(state: HoiState, fused: bool = True) -> torch.Tensor:

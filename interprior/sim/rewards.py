@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from interprior.geometry import rotations as R
@@ -37,18 +38,23 @@ class TrackingWeights:
     energy: float = 2e-5  # 1/W, summed |tau * qdot|
 
 
-def tracking_errors(sim: HoiState, ref: HoiState, fused: bool = True) -> dict[str, torch.Tensor]:
+def tracking_errors(sim: HoiState, ref: HoiState, fused: bool = True,
+                    ref_index: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Per-env tracking errors between simulated and reference states (leading dim N), world frame.
 
     Returns (N,) tensors: body_pos (mean over bodies of squared distance, m^2), body_rot (mean squared
     geodesic angle, rad^2), body_lin_vel (m^2/s^2), body_ang_vel (rad^2/s^2), obj_pos (m^2), obj_rot (rad^2),
     interaction (mean squared body->object vector difference, m^2) and key_body_pos (mean distance, m).
-    ``fused``: one numba pass (:func:`interprior.sim._fused_numba.tracking_kernel`) where it applies (float32 CPU
+    ``ref_index`` (N,) int64: ``ref`` is a reference library (F,) and env n is compared with its frame
+    ``ref_index[n]`` (the fused kernel reads it in place).
+    ``fused``: one numba pass (:func:`interprior.sim._fused_reward.tracking_kernel`) where it applies (float32 CPU
     tensors without grad, one leading dim, numba); else, and as the reference, the torch code below (tested equal).
     """
-    out = _fused_tracking_errors(sim, ref) if fused else None
+    out = _fused_tracking(sim, ref, ref_index) if fused else None
     if out is not None:
         return out
+    if ref_index is not None:
+        ref = ref.index(ref_index)
     dp = vec_norm(sim.body_pos - ref.body_pos)
     return {
         "body_pos": (dp**2).mean(-1),
@@ -62,16 +68,30 @@ def tracking_errors(sim: HoiState, ref: HoiState, fused: bool = True) -> dict[st
     }
 
 
-def _fused_tracking_errors(sim: HoiState, ref: HoiState) -> dict[str, torch.Tensor] | None:
+def _fused_tracking(sim: HoiState, ref: HoiState, ref_index=None, labels=None, hand_mask=None):
+    """The tracking errors (and, with ``labels`` (F or N, B) and ``hand_mask`` (B,), the contact errors as
+    ``contact_hand`` / ``contact_other`` / ``contact_all``) from one :func:`_fused_reward.tracking_kernel` pass, or
+    None where it does not apply."""
     from interprior.sim.observations import fused_state_pair
 
-    pair = fused_state_pair(sim, ref)
+    pair = fused_state_pair(sim, ref, ref_index)
     if pair is None:
         return None
-    k, sa, ra = pair
-    out = torch.empty(len(k.TRACK_KEYS), sa[0].shape[0], dtype=torch.float32)
-    k.tracking_kernel(*sa, *ra, out.numpy())
-    return dict(zip(k.TRACK_KEYS, out, strict=True))
+    sa, ra, ridx = pair
+    from interprior.sim import _fused_reward as RK
+
+    n, nb = sa[0].shape[:2]
+    keys = RK.TRACK_KEYS
+    lab, hand = np.zeros((1, 1), np.float32), np.zeros(nb, np.float32)
+    if labels is not None:
+        if (labels.dtype != torch.float32 or labels.device.type != "cpu" or labels.shape != (ra[0].shape[0], nb)
+                or hand_mask.shape != (nb,)):
+            return None
+        lab, hand = labels.numpy(), hand_mask.to(torch.float32).contiguous().numpy()
+        keys = keys + RK.CONTACT_KEYS
+    out = torch.empty(len(RK.TRACK_KEYS) + len(RK.CONTACT_KEYS), n, dtype=torch.float32)
+    RK.tracking_kernel(*sa, *ra, ridx, lab, labels is not None, hand, out.numpy())
+    return dict(zip(keys, out, strict=False))
 
 
 def contact_errors(sim_contact: torch.Tensor, ref_labels: torch.Tensor, hand_mask: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -99,14 +119,23 @@ def energy_reward(torque: torch.Tensor, joint_vel: torch.Tensor, weight: float =
 
 
 def tracking_reward(sim: HoiState, ref: HoiState, ref_contact_labels: torch.Tensor, hand_mask: torch.Tensor,
-                    w: TrackingWeights = TrackingWeights()) -> dict[str, torch.Tensor]:
+                    w: TrackingWeights = TrackingWeights(), ref_index: torch.Tensor | None = None,
+                    fused: bool = True) -> dict[str, torch.Tensor]:
     """InterMimic's ``r_track = r_body * r_obj * r_ig * r_cg``, each a product of exponentials of the errors.
 
-    Args: world-frame ``sim`` / ``ref`` states (N,), reference contact labels (N, B) in {-1, 0, 1}, hand_mask (B,).
+    Args: world-frame ``sim`` / ``ref`` states (N,), reference contact labels (N, B) in {-1, 0, 1}, hand_mask (B,);
+    or, with ``ref_index`` (N,) int64, ``ref`` and the labels (F, B) of a reference library and each env's frame.
+    ``fused``: the errors and contact errors from one numba pass where it applies (:func:`tracking_errors`).
     Returns (N,) tensors: track and its factors body, object, interaction, contact.
     """
-    e = tracking_errors(sim, ref)
-    c = contact_errors(sim.contact, ref_contact_labels, hand_mask)
+    e = _fused_tracking(sim, ref, ref_index, ref_contact_labels, hand_mask) if fused else None
+    if e is not None:
+        c = {"hand": e["contact_hand"], "other": e["contact_other"], "all": e["contact_all"]}
+    else:
+        if ref_index is not None:
+            ref, ref_contact_labels = ref.index(ref_index), ref_contact_labels[ref_index]
+        e = tracking_errors(sim, ref, fused=False)
+        c = contact_errors(sim.contact, ref_contact_labels, hand_mask)
     r_body = torch.exp(-w.body_pos * e["body_pos"] - w.body_rot * e["body_rot"]
                        - w.body_lin_vel * e["body_lin_vel"] - w.body_ang_vel * e["body_ang_vel"])
     r_obj = torch.exp(-w.obj_pos * e["obj_pos"] - w.obj_rot * e["obj_rot"])
