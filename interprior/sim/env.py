@@ -318,15 +318,16 @@ class HoiVecEnv:
         return RW.hand_reward(vec[:, :, 0], vec[:, :, 1:], hand_lab > 0)
 
     def _rewards(self, state: HoiState, ctrl_torque, qvel) -> tuple[torch.Tensor, dict, dict]:
-        ref, labels = self.reference(0)
+        # each env's reference frame in the library, read in place by the fused reward kernels (no gathered copy)
+        ref, labels, ridx = self.lib.state, self.lib.labels, self.lib.global_index(self.seq, self.t)
         term, self.missing = compute_terminations(state, ref, labels, self.hand_groups, self.key_mask, self.missing,
-                                                  self.cfg.termination)
+                                                  self.cfg.termination, ref_index=ridx)
         r_energy = RW.energy_reward(ctrl_torque, qvel, self.cfg.tracking.energy)
         r_hand = self._hand_reward(state)
         parts = {"energy": r_energy, "hand": r_hand}
         kind = self.cfg.reward
         if kind == "expert":
-            tr = RW.tracking_reward(state, ref, labels, self.hand_mask, self.cfg.tracking)
+            tr = RW.tracking_reward(state, ref, labels, self.hand_mask, self.cfg.tracking, ref_index=ridx)
             parts.update(tr)
             rew = RW.expert_reward(tr["track"], r_energy, r_hand, term["any"], self.cfg.w_ter)
         elif kind == "post_training":
