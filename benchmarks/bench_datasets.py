@@ -4,8 +4,8 @@ Inputs: synthetic source trees written by ``interprior.datasets.fixtures`` (exac
 fixtures when ``../shared/fixtures`` exists (BEHAVE Date01_Sub01_backpack_back, the InterMimic .pt files).
 "joints" = no body-model files (mean-shape skeleton, FK only); "vertices" = synthetic official-layout model
 files (``interprior.body_models.write_synthetic_models``) so the subject skeleton and LBS vertices (for the
-floor) are computed. Discovery and file reading are timed too (they are part of a conversion); the corpus write
-is timed separately as one job. Target (issue 4): >= 100k frames/s/core joints-only.
+floor) are computed. Discovery, file reading and source hashing are timed too (they are part of a conversion);
+the corpus write is timed separately as one job. Target (issue 4): >= 100k frames/s/core joints-only.
 
 Prints a rich table and writes ``benchmarks/results/datasets.json``.
 """
@@ -31,12 +31,16 @@ TARGET = 100_000.0
 
 
 def _time_convert(name: str, src: Path, options, repeats: int) -> tuple[float, int]:
-    from interprior.datasets.common import get_converter
+    """Best of ``repeats`` whole conversions (discover + convert every item). Each repeat hashes its source files
+    again (the per-process SHA-256 memo is cleared: a real run hashes every file once); memoised object meshes stay
+    (a corpus has far more sequences than objects, so a real run parses each mesh once per worker)."""
+    from interprior.datasets import common
 
-    conv = get_converter(name)
+    conv = common.get_converter(name)
     best = float("inf")
     frames = 0
     for _ in range(repeats):
+        common._sha256_cached.cache_clear()
         t0 = time.perf_counter()
         items = conv.discover(src, options)
         frames = sum(s.num_frames for it in items for s in conv.convert(it, options).sequences)

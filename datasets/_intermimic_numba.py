@@ -2,11 +2,11 @@
 (T, 591) float32 InterMimic tensor in two passes instead of ~35 small numpy reductions (a 150-frame file spent
 ~2 ms in them).
 
-Imported lazily; ``intermimic`` keeps the numpy path (``split_tensor``, ``finger_defect``) as the fallback where
-numba is missing and as the reference the tests compare these kernels against.  Column blocks are those of
-``intermimic`` (formats.md §5): root pos 0:3, root quat xyzw 3:7, zeros 7:9, 51 exp-maps 9:162, 52 body
-positions 162:318, object pos 318:321 and quat xyzw 321:325, zeros 325:330, contact_obj 330, contact_human
-331:383, 52 body quats xyzw 383:591.
+Imported lazily; ``intermimic`` / ``intermimic_fingers`` keep the numpy path (``split_tensor``,
+``_finger_defect_numpy``) as the fallback where numba is missing and as the reference the tests compare these
+kernels against.  Column blocks are those of ``intermimic`` (formats.md §5): root pos 0:3, root quat xyzw 3:7,
+zeros 7:9, 51 exp-maps 9:162, 52 body positions 162:318, object pos 318:321 and quat xyzw 321:325, zeros 325:330,
+contact_obj 330, contact_human 331:383, 52 body quats xyzw 383:591.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def _unit_wxyz(a, t, c, out, i):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def finger_stats(body_pos, fingers, wrists, parents):  # pragma: no cover - compiled
-    """``intermimic.finger_defect``'s measures of body positions (T, 52, 3) m (float32 or float64): the largest
+    """``intermimic_fingers.finger_defect``'s measures of body positions (T, 52, 3) m (float32 or float64): the largest
     distance of a finger body ``fingers[f]`` from its wrist ``wrists[f]`` (max of squares, one sqrt: sqrt is
     monotonic) and the largest population std over time of a finger bone length (to ``parents[f]``; 0 for T = 1).
     """
