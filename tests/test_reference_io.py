@@ -89,7 +89,10 @@ def test_windows_read_only_the_requested_frames(tmp_path: Path, compression: str
     path = io.write_corpus(tmp_path / "c.h5", c, compression=compression)
     with io.open_reference(path) as ref:
         ds = ref.h5[f"sequences/{seq.sequence_id}/human/body_pos"]
-        assert ds.chunks == (io.chunk_frames(seq.num_frames), 52, 3)  # chunked along time only
+        if compression == "none":  # contiguous: a window is one byte range, read by file offset
+            assert ds.chunks is None and ds.id.get_offset() is not None and ref.has_index
+        else:
+            assert ds.chunks == (io.chunk_frames(seq.num_frames), 52, 3)  # chunked along time only
         assert io.chunk_frames(250) == 63 and io.chunk_frames(64) == 64 and io.chunk_frames(65) == 33
         assert ref.h5[f"sequences/{seq.sequence_id}/human/betas"].shape == (16,)
         w = ref.read_window(seq.sequence_id, 70, 32)
@@ -185,7 +188,8 @@ def test_update_sequence_group_in_place(tmp_path: Path):
         s = ref.read_sequence(sid)
         assert s.contact.object.dtype == np.int8 and s.contact.attrs == {"threshold_m": 0.03}
         np.testing.assert_array_equal(s.contact.body, body)
-        assert ref.h5[f"sequences/{sid}/contact/body"].chunks[0] == io.chunk_frames(T)
+        assert ref.h5[f"sequences/{sid}/contact/body"].chunks is None  # uncompressed: contiguous
+        assert not ref.has_index  # the in-place update dropped the consolidated index
         assert ref.read_sequence(list(c.sequences)[0]).contact is None
     # replace, keeping the datasets not given
     io.update_sequence_group(path, sid, "contact", {"signed_distance": np.full((T, 52), 0.5)}, keep_existing=True)

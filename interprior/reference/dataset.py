@@ -59,11 +59,17 @@ class InMemoryCorpus:
     def from_file(cls, path: str | Path, sequence_ids: list[str] | None = None, fields: tuple[str, ...] | None = None,
                   embodiment: str | None = None, progress: bool = False) -> InMemoryCorpus:
         """Load ``fields`` (default: every per-frame field present in all selected sequences) of the selected
-        sequences of a reference file, decompressing straight into preallocated contiguous arrays."""
+        sequences of a reference file into preallocated contiguous arrays.
+
+        Contiguous datasets are read by file offset, sorted by offset and coalesced into one ``preadv`` per run
+        of adjacent byte ranges (the kernel copies straight into the destination rows); chunked/compressed ones
+        through HDF5.  With a current ``/index`` no HDF5 object of a sequence is opened at all."""
         from interprior.reference.io import STATIC_FIELDS, open_reference
 
         with open_reference(path) as ref:
             ids = list(sequence_ids) if sequence_ids is not None else ref.sequence_ids
+            for sid in ids:
+                ref._group(sid) if sid not in ref else None  # unknown id: InputError naming it
             metas = [ref.meta(i) for i in ids]
             embs = {m.embodiment for m in metas}
             if embodiment is not None:
@@ -74,38 +80,39 @@ class InMemoryCorpus:
                                                       "embodiment=... to select one")
             if not ids:
                 raise InputError(path, "sequences", "no sequence selected")
-            groups = [ref.h5["sequences"][i] for i in ids]
-            keys = fields if fields is not None else _common_fields(groups)
-            lengths = np.array([int(g.attrs["num_frames"]) for g in groups], dtype=np.int64)
+            it = ids
+            if progress:
+                from rich.progress import track
+
+                it = track(ids, description="load corpus", transient=True)
+            records = [ref._record(sid) for sid in it]  # not cached: a one-pass load
+            byname = [{f[0]: f for f in r[2]} for r in records]
+            keys = fields if fields is not None else _common_fields(byname)
+            lengths = np.array([r[1] for r in records], dtype=np.int64)
             starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
             total = int(lengths.sum())
             out, static = {}, {}
             for key in keys:
                 if key in STATIC_FIELDS:
-                    static[key] = [_read(path, ids[k], g, key) for k, g in enumerate(groups)]
+                    static[key] = [_whole(ref, ids[k], byname[k], key) for k in range(len(ids))]
                     continue
-                ds0 = groups[0][key]
-                out[key] = np.empty((total,) + ds0.shape[1:], dtype=ds0.dtype)
-            it = range(len(groups))
-            if progress:
-                from rich.progress import track
-
-                it = track(it, description="load corpus", transient=True)
-            names = [(key, key.encode()) for key in out]
-            for k in it:
+                f0 = _field_of(path, ids[0], byname[0], key)
+                out[key] = np.empty((total,) + f0[2][1:], dtype=f0[3])
+            reads = []  # (file offset, destination rows) of contiguous datasets
+            for k in range(len(ids)):
                 a, b = int(starts[k]), int(starts[k] + lengths[k])
-                gid = groups[k].id
-                for key, bkey in names:  # low-level ids: no per-call wrapper overhead
-                    try:
-                        dsid = h5py.h5d.open(gid, bkey)
-                    except KeyError as exc:
-                        raise InputError(path, f"sequences/{ids[k]}/{key}", "missing (pass fields=... to load "
-                                                                           "only fields every sequence has)") from exc
-                    dest = out[key][a:b]
-                    if dsid.shape != dest.shape or dsid.dtype != dest.dtype:
-                        raise InputError(path, f"sequences/{ids[k]}/{key}", f"shape {dsid.shape} {dsid.dtype} does "
+                for key, dest_all in out.items():
+                    _, dsid, shape, dtype, _, _, off = _field_of(path, ids[k], byname[k], key)
+                    dest = dest_all[a:b]
+                    if shape != dest.shape or dtype != dest.dtype:
+                        raise InputError(path, f"sequences/{ids[k]}/{key}", f"shape {shape} {dtype} does "
                                          f"not match {dest.shape[1:]} {dest.dtype} of the other sequences")
-                    dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, dest)
+                    if off is not None:
+                        if dest.size:
+                            reads.append((off, dest))
+                    elif dest.size:
+                        dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, dest)
+            _read_runs(ref, reads)
             emb_name = metas[0].embodiment
             emb = ref.embodiments.get(emb_name)
             return cls(ids, starts, lengths, out, metas, emb, ref.fps, static)
@@ -170,19 +177,56 @@ class InMemoryCorpus:
         return batch
 
 
-def _common_fields(groups) -> tuple[str, ...]:
+def _common_fields(byname: list[dict]) -> tuple[str, ...]:
     """Fields of the first sequence that the others have too (checked on a sample of up to 64 for speed;
     a sequence missing one of them raises while loading)."""
     from interprior.reference.io import SEQUENCE_DTYPES
 
-    sample = groups[:: max(1, len(groups) // 64)]
-    return tuple(k for k in SEQUENCE_DTYPES if all(k in g for g in sample))
+    sample = byname[:: max(1, len(byname) // 64)]
+    return tuple(k for k in SEQUENCE_DTYPES if all(k in f for f in sample))
 
 
-def _read(path, sid: str, g, key: str) -> np.ndarray:
-    if key not in g:
-        raise InputError(path, f"sequences/{sid}/{key}", "missing")
-    return g[key][()]
+def _field_of(path, sid: str, fields: dict, key: str) -> tuple:
+    f = fields.get(key)
+    if f is None:
+        raise InputError(path, f"sequences/{sid}/{key}", "missing (pass fields=... to load only fields every "
+                                                          "sequence has)")
+    return f
+
+
+def _whole(ref, sid: str, fields: dict, key: str) -> np.ndarray:
+    if key not in fields:
+        raise InputError(ref.path, f"sequences/{sid}/{key}", "missing")
+    _, dsid, shape, dtype, _, _, off = fields[key]
+    arr = np.empty(shape, dtype=dtype)
+    if arr.size:
+        if off is not None:
+            ref._pread(arr, off, f"sequences/{sid}/{key}")
+        else:
+            dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
+    return arr
+
+
+_MAX_IOV = 512  # buffers per preadv call (Linux allows 1024)
+_MAX_RUN = 1 << 30  # bytes per call (Linux moves at most ~2 GiB per read)
+
+
+def _read_runs(ref, reads: list[tuple[int, np.ndarray]]) -> None:
+    """Read every ``(offset, destination)`` in file order, one ``preadv`` per run of adjacent byte ranges."""
+    from interprior.reference.reader import read_into
+
+    reads.sort(key=lambda r: r[0])
+    i, n = 0, len(reads)
+    while i < n:
+        off, first = reads[i]
+        bufs, end, j = [first], off + first.nbytes, i + 1
+        while j < n and reads[j][0] == end and len(bufs) < _MAX_IOV and end - off < _MAX_RUN:
+            bufs.append(reads[j][1])
+            end += reads[j][1].nbytes
+            j += 1
+        if read_into(ref._fh, bufs, off) != end - off:
+            raise InputError(ref.path, "sequences", f"file is shorter than its datasets (byte {end}; truncated?)")
+        i = j
 
 
 class WindowDataset(torch.utils.data.Dataset):

@@ -7,10 +7,13 @@ One file holds a corpus::
     /objects/<id>/          attrs source, mesh_sha256, centering; vertices (V,3) f32, faces (F,3) i32, [extra...]
     /sequences/<id>/        attrs dataset, source_file, ..., num_frames, fps; human/*, object/*, [contact/*]
 
-Every per-frame dataset is chunked along time (``CHUNK_FRAMES`` frames per chunk) so a window ``[t, t+H)`` reads
-only the chunks it touches.  Chunks are uncompressed by default (chosen by ``benchmarks/bench_reference.py``:
-fastest, and any HDF5 reader opens the files without plugins); ``compression="blosc-lz4"`` (hdf5plugin) trades
-speed for size.
+    /index/                 optional consolidated index: attributes and dataset offsets of every sequence
+
+Uncompressed (the default, chosen by ``benchmarks/bench_reference.py``: fastest, and any HDF5 reader opens the
+files without plugins), every dataset is contiguous, so a window ``[t, t+H)`` is one byte range; with a filter
+(``compression="blosc-lz4"`` through hdf5plugin trades speed for size) per-frame datasets are chunked along time
+(``CHUNK_FRAMES`` frames per chunk) so a window reads only the chunks it touches.  The writer ends with
+``/index`` (``docs/format.md``, "Consolidated index"), which lets readers skip opening every HDF5 object.
 Writes are atomic: a :class:`ReferenceWriter` writes a temporary sibling and renames it on success.
 """
 
@@ -34,17 +37,26 @@ from interprior.reference.layout import (  # noqa: F401  (re-exported: the publi
     HIDDEN_PREFIX,
     LAST_DIM,
     PER_BODY,
+    RAW_KINDS,
     SEQUENCE_DTYPES,
     STATIC_FIELDS,
     _set_attrs,
+    attrs_json,
     check_name,
     chunk_frames,
+    consolidate,
+    create_contiguous,
+    create_group,
+    dataset_entry,
     filter_kwargs,
     read_attrs,
+    set_new_attrs,
+    write_index,
     write_time_dataset,
 )
 from interprior.reference.reader import (  # noqa: F401
     ReferenceFile,
+    drop_index,
     load_corpus,
     meta_from_attrs,
     open_h5_checked,
@@ -75,6 +87,7 @@ class ReferenceWriter:
         self._ctx = None
         self._h5: h5py.File | None = None
         self._bodies: dict[str, int] = {}
+        self._index_rows: list[tuple] = []
 
     def __enter__(self) -> ReferenceWriter:
         self._ctx = atomic_path(self.path, suffix=".h5.tmp")
@@ -87,7 +100,11 @@ class ReferenceWriter:
 
     def __exit__(self, exc_type, exc, tb):
         assert self._h5 is not None and self._ctx is not None
-        self._h5.close()
+        try:
+            if exc_type is None:
+                write_index(self._h5, self._index_rows)
+        finally:
+            self._h5.close()
         self._h5 = None
         return self._ctx.__exit__(exc_type, exc, tb)
 
@@ -113,22 +130,38 @@ class ReferenceWriter:
         write_object(self.h5["objects"].create_group(name), mesh, self.compression)
 
     def add_sequence(self, seq: S.Sequence) -> None:
-        """Write ``/sequences/<sequence_id>``; shapes are checked against ``num_frames`` and the embodiment."""
+        """Write ``/sequences/<sequence_id>``; shapes are checked against ``num_frames`` and the embodiment.
+
+        Through the low-level h5py API (groups, attributes and contiguous datasets cost a fraction of the
+        high-level calls); the file layout is the same as the high-level calls would make."""
         name = check_name(self.path, "sequences", seq.sequence_id)
-        if name in self.h5["sequences"]:
+        seqs = self.h5["sequences"]
+        if name in seqs:
             raise InputError(self.path, f"sequences/{name}", "sequence added twice")
         arrays = sequence_arrays(seq)
         check_sequence_arrays(self.path, seq, arrays, self._bodies.get(seq.meta.embodiment))
-        g = self.h5["sequences"].create_group(name)
-        _set_attrs(g, sequence_attrs(seq))
+        gid = create_group(seqs.id, name)
+        attrs = sequence_attrs(seq)
+        set_new_attrs(gid, attrs)
         T = seq.num_frames
+        subs: dict[str, object] = {}
+        fields = {}
         for key, arr in arrays.items():
             grp, ds = key.split("/")
-            sub = g.require_group(grp)
-            write_time_dataset(sub, ds, arr.astype(SEQUENCE_DTYPES.get(key, arr.dtype), copy=False),
-                               self.compression, None if key in STATIC_FIELDS else T)
-        if seq.contact is not None and seq.contact.attrs:
-            _set_attrs(g["contact"], seq.contact.attrs)
+            sub = subs.get(grp)
+            if sub is None:
+                sub = subs[grp] = create_group(gid, grp)
+            arr = np.ascontiguousarray(arr.astype(SEQUENCE_DTYPES.get(key, arr.dtype), copy=False))
+            if self.compression == "none" and arr.ndim >= 1 and arr.dtype.kind in RAW_KINDS:
+                fields[key] = dataset_entry(create_contiguous(sub, ds, arr))
+            else:
+                dset = write_time_dataset(h5py.Group(sub), ds, arr, self.compression,
+                                          None if key in STATIC_FIELDS else T)
+                fields[key] = dataset_entry(dset.id)
+        contact_attrs = seq.contact.attrs if seq.contact is not None and seq.contact.attrs else {}
+        if contact_attrs:
+            set_new_attrs(subs["contact"], contact_attrs)
+        self._index_rows.append((name, T, attrs_json(attrs), attrs_json(contact_attrs), fields))
 
 
 def write_root_attrs(h5: h5py.File, fps: float, compression: str, extra: dict | None = None) -> None:
@@ -233,12 +266,26 @@ def write_corpus(path: str | Path, corpus: S.Corpus, compression: str = DEFAULT_
     return Path(path)
 
 
-_ROOT_OWN = {"format", "format_version", "fps", "up", "quat", "units", "created_by", "created_at", "compression"}
+_ROOT_OWN = {"format", "format_version", "fps", "up", "quat", "units", "created_by", "created_at", "compression",
+             "index_key"}
+
+
+def consolidate_file(path: str | Path) -> Path:
+    """(Re)build the consolidated ``/index`` of an existing file in place (files from older writers, merges,
+    in-place updates).  Only ``/index`` and the root's ``index_key`` change; a crash part-way leaves a file whose
+    index is simply not used (the key is written last), HDF5's metadata-flush caveat aside (``docs/format.md``)."""
+    h5 = open_h5_checked(path, "r+")
+    try:
+        consolidate(h5)
+    finally:
+        h5.close()
+    return Path(path)
 
 
 from interprior.reference.edit import merge_references, update_sequence_group, update_sequences  # noqa: E402
 
 __all__ = [
     "CHUNK_FRAMES", "COMPRESSIONS", "DEFAULT_COMPRESSION", "ReferenceWriter", "ReferenceFile", "open_reference",
-    "write_corpus", "load_corpus", "merge_references", "update_sequence_group", "update_sequences",
+    "write_corpus", "load_corpus", "merge_references", "update_sequence_group", "update_sequences", "consolidate",
+    "consolidate_file",
 ]  # fmt: skip

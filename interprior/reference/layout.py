@@ -6,7 +6,9 @@ editors (:mod:`interprior.reference.edit`) and the validator; ``docs/format.md``
 
 from __future__ import annotations
 
+import json
 import re
+import uuid
 
 import h5py
 import numpy as np
@@ -22,11 +24,11 @@ DEFAULT_COMPRESSION = "none"
 """Chosen by ``benchmarks/bench_reference.py`` (docs/format.md, "Storage"): uncompressed chunks were the fastest
 on every target (write, load, windows) and need no HDF5 plugin; lossless compression of float32 motion gains
 only 1.1-1.26x on real data.  ``"blosc-lz4"`` (hdf5plugin) is the option for archives."""
-CREATE_KWARGS: dict = {}
-"""``h5py.File(path, "w", **CREATE_KWARGS)`` for every new reference file.  Empty: HDF5's default (earliest)
-object formats, readable by any HDF5 >= 1.8.  ``libver=("v110", "latest")`` (fixed-array chunk indexes, v2 object
-headers) was measured on an idle core and gave nothing (write 171 vs 172 MB/s, load 0.38 vs 0.36 GB/s on 400
-sequences), so the wider compatibility wins."""
+CREATE_KWARGS: dict = {"meta_block_size": 1 << 20}
+"""``h5py.File(path, "w", **CREATE_KWARGS)`` for every new reference file.  HDF5's default (earliest) object
+formats, readable by any HDF5 >= 1.8 (``libver=("v108"|"v110", "latest")`` measured no faster); metadata is
+allocated in 1 MiB blocks instead of 2 KiB ones, so object headers of many sequences sit together instead of
+between their raw data (fewer, larger metadata writes; measured ~10 % faster writes, same file size)."""
 HIDDEN_PREFIX = "__"
 """Names starting with this are internal (in-progress in-place updates); readers and the validator skip them."""
 
@@ -81,9 +83,47 @@ def check_name(path, kind: str, name: str) -> str:
     return name
 
 
+def _contiguous_dcpl() -> h5py.h5p.PropDCID:
+    dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+    dcpl.set_layout(h5py.h5d.CONTIGUOUS)
+    dcpl.set_obj_track_times(False)  # h5py's default too: files do not change with the time of writing
+    dcpl.set_fill_time(h5py.h5d.FILL_TIME_NEVER)  # the data is written whole right after creation
+    return dcpl
+
+
+_DCPL_CONTIGUOUS = _contiguous_dcpl()
+_LCPL_UTF8 = h5py.h5p.create(h5py.h5p.LINK_CREATE)
+_LCPL_UTF8.set_char_encoding(h5py.h5t.CSET_UTF8)  # link names as h5py's high-level API marks them
+_FILE_TYPES: dict[np.dtype, h5py.h5t.TypeID] = {}
+RAW_KINDS = "biuf"
+"""dtype kinds whose HDF5 file bytes are exactly numpy's bytes (read by offset, written contiguous)."""
+
+
+def create_group(parent_id, name: str):
+    """``h5py.h5g.create`` with UTF-8 link names: a quarter of ``Group.create_group``'s cost."""
+    return h5py.h5g.create(parent_id, name.encode("utf-8"), lcpl=_LCPL_UTF8)
+
+
+def create_contiguous(parent_id, name: str, data: np.ndarray):
+    """Create and write a contiguous (unchunked, unfiltered) dataset with the low-level API; returns its
+    ``h5py.h5d.DatasetID``.  ``data`` must be C-contiguous with ``data.dtype.kind`` in :data:`RAW_KINDS`."""
+    tid = _FILE_TYPES.get(data.dtype)
+    if tid is None:
+        tid = _FILE_TYPES[data.dtype] = h5py.h5t.py_create(data.dtype)
+    dsid = h5py.h5d.create(parent_id, name.encode("utf-8"), tid, h5py.h5s.create_simple(data.shape),
+                           dcpl=_DCPL_CONTIGUOUS, lcpl=_LCPL_UTF8)
+    if data.size:
+        dsid.write(h5py.h5s.ALL, h5py.h5s.ALL, data)
+    return dsid
+
+
 def write_time_dataset(group: h5py.Group, name: str, data: np.ndarray, compression: str, num_frames: int | None):
-    """Create ``group[name]``; arrays whose first axis is time are chunked by :data:`CHUNK_FRAMES` frames."""
+    """Create ``group[name]``.  Uncompressed numeric arrays are stored **contiguous** (a window ``[t, t+H)`` is
+    then one byte range, and readers can read it by file offset); with a filter, arrays whose first axis is time
+    are chunked by :data:`CHUNK_FRAMES` frames."""
     data = np.ascontiguousarray(data)
+    if compression == "none" and data.ndim >= 1 and data.dtype.kind in RAW_KINDS and "/" not in name:
+        return h5py.Dataset(create_contiguous(group.id, name, data))
     kw = filter_kwargs(compression) if data.size else {}
     if data.ndim >= 1 and num_frames is not None and data.shape[0] == num_frames and data.size:
         kw["chunks"] = (chunk_frames(num_frames),) + data.shape[1:]
@@ -127,5 +167,159 @@ def _set_attrs(obj, attrs: dict) -> None:
         obj.attrs[k] = v
 
 
+_STR_TYPE = h5py.h5t.py_create(h5py.string_dtype(), logical=True)  # file type: variable-length UTF-8
+_STR_MEM = h5py.h5t.py_create(h5py.string_dtype())  # memory type of an object array of str (as h5py writes)
+_SCALAR = h5py.h5s.create(h5py.h5s.SCALAR)
+
+
+def set_new_attrs(oid, attrs: dict) -> None:
+    """Attributes on a freshly created object (none of these names exist yet), through ``h5py.h5a``: str,
+    int and float scalars are stored exactly as ``obj.attrs[k] = v`` stores them (variable-length UTF-8
+    string, int64, float64 / the numpy scalar's own type) at about a fifth of the cost; other values go through
+    the high-level API.  ``None`` values are skipped."""
+    for k, v in attrs.items():
+        if v is None:
+            continue
+        if isinstance(v, str):
+            aid = h5py.h5a.create(oid, k.encode("utf-8"), _STR_TYPE, _SCALAR)
+            aid.write(np.array(v, dtype=h5py.string_dtype()), mtype=_STR_MEM)
+            continue
+        arr = _numeric_scalar(v)
+        if arr is None:
+            h5py.AttributeManager(_wrap(oid))[k] = v
+            continue
+        tid = _FILE_TYPES.get(arr.dtype)
+        if tid is None:
+            tid = _FILE_TYPES[arr.dtype] = h5py.h5t.py_create(arr.dtype)
+        h5py.h5a.create(oid, k.encode("utf-8"), tid, _SCALAR).write(arr, mtype=tid)
+
+
+def _numeric_scalar(v) -> np.ndarray | None:
+    if isinstance(v, (bool, np.bool_)):
+        return None
+    if isinstance(v, int):
+        return np.array(v, dtype=np.int64) if -(2 ** 63) <= v < 2 ** 63 else None
+    if isinstance(v, float):
+        return np.array(v, dtype=np.float64)
+    if isinstance(v, (np.integer, np.floating)) and v.dtype.byteorder in "=|":
+        return np.array(v)
+    return None
+
+
+def _wrap(oid):
+    return h5py.Dataset(oid) if isinstance(oid, h5py.h5d.DatasetID) else h5py.Group(oid)
+
+
 def _strings(ds) -> list[str]:
     return [s.decode("utf-8") if isinstance(s, bytes) else str(s) for s in ds[()]]
+
+
+# ------------------------------------------------------------------------------------------------ consolidated index
+INDEX_GROUP = "index"
+"""Optional ``/index`` group: every sequence's attributes and every dataset's file offset and shape in a few
+arrays, so readers need not open ~15 HDF5 objects per sequence (``docs/format.md``, "Consolidated index")."""
+INDEX_VERSION = 1
+INDEX_KEY_ATTR = "index_key"
+"""Root attribute equal to ``/index``'s ``key`` attribute while the index is current.  Opening a file for writing
+through :func:`interprior.reference.reader.open_h5_checked` deletes it (and the index)."""
+INDEX_ABSENT, INDEX_VIA_HDF5 = -1, -2
+"""``/index/offsets`` codes: the sequence has no such dataset / it is not contiguous raw data (read by HDF5)."""
+GROUP_ORDER = ("human", "object", "contact")
+
+
+def attrs_json(attrs: dict) -> str:
+    """JSON of attributes as :func:`read_attrs` returns them after an HDF5 round trip (str, int, float); ``""``
+    when some value is of another kind (arrays, bools, bytes): readers then read that group's attributes."""
+    out = {}
+    for k, v in attrs.items():
+        if v is None:
+            continue
+        if isinstance(v, str):
+            out[k] = v
+            continue
+        arr = _numeric_scalar(v)
+        if arr is None:
+            return ""
+        out[k] = arr.item()
+    return json.dumps(out)
+
+
+def field_order(key: str) -> tuple:
+    """The order in which readers list a sequence's datasets (group order, then HDF5's byte-wise name order)."""
+    grp, _, name = key.partition("/")
+    return (GROUP_ORDER.index(grp) if grp in GROUP_ORDER else len(GROUP_ORDER), name.encode("utf-8"))
+
+
+def write_index(h5: h5py.File, rows: list[tuple]) -> None:
+    """Write ``/index`` for ``rows`` of ``(sequence_id, num_frames, attrs_json, contact_attrs_json, fields)``
+    where ``fields`` maps ``group/name`` to ``(offset or INDEX_VIA_HDF5, shape, dtype)``, and mark it current."""
+    if INDEX_KEY_ATTR in h5.attrs:
+        del h5.attrs[INDEX_KEY_ATTR]
+    if INDEX_GROUP in h5:
+        del h5[INDEX_GROUP]
+    if not rows:
+        return
+    keys: dict[str, np.dtype] = {}
+    for row in rows:
+        for k, (_, _, dt) in row[4].items():
+            keys.setdefault(k, np.dtype(dt))
+    names = sorted(keys, key=field_order)
+    col = {k: j for j, k in enumerate(names)}
+    rank = max((len(f[1]) for row in rows for f in row[4].values()), default=1)
+    offsets = np.full((len(rows), len(names)), INDEX_ABSENT, np.int64)
+    shapes = np.full((len(rows), len(names), max(rank, 1)), -1, np.int64)
+    for i, row in enumerate(rows):
+        for k, (off, shape, dt) in row[4].items():
+            j = col[k]
+            offsets[i, j] = off if (off is not None and off >= 0 and np.dtype(dt) == keys[k]) else INDEX_VIA_HDF5
+            shapes[i, j, :len(shape)] = shape
+    g = h5.create_group(INDEX_GROUP)
+    strs = h5py.string_dtype()
+    g.create_dataset("sequence_ids", data=[r[0] for r in rows], dtype=strs)
+    g.create_dataset("num_frames", data=np.array([r[1] for r in rows], np.int64))
+    g.create_dataset("attrs_json", data=[r[2] for r in rows], dtype=strs)
+    g.create_dataset("contact_attrs_json", data=[r[3] for r in rows], dtype=strs)
+    g.create_dataset("fields", data=names, dtype=strs)
+    g.create_dataset("dtypes", data=[keys[k].str for k in names], dtype=strs)
+    g.create_dataset("offsets", data=offsets)
+    g.create_dataset("shapes", data=shapes)
+    key = uuid.uuid4().hex
+    g.attrs["key"] = key
+    g.attrs["index_version"] = INDEX_VERSION
+    h5.attrs[INDEX_KEY_ATTR] = key
+
+
+def dataset_entry(dsid) -> tuple:
+    """``(offset or INDEX_VIA_HDF5, shape, dtype)`` of an open dataset for the index."""
+    dt = dsid.dtype
+    off = dsid.get_offset() if dt.kind in RAW_KINDS and dt.fields is None and dt.subdtype is None else None
+    nbytes = int(np.prod(dsid.shape, dtype=np.int64)) * dt.itemsize
+    if off is None or not nbytes or dsid.get_storage_size() != nbytes:
+        off = INDEX_VIA_HDF5
+    return off, tuple(dsid.shape), dt
+
+
+def index_rows_from_file(h5: h5py.File) -> list[tuple]:
+    """Index rows of every sequence of an open file, by walking its groups (for files written without an index,
+    e.g. by older writers, merges or in-place updates)."""
+    rows = []
+    seqs = h5.get("sequences", {})
+    for sid in seqs:
+        if sid.startswith(HIDDEN_PREFIX):
+            continue
+        g = seqs[sid]
+        attrs = read_attrs(g)
+        fields = {}
+        for grp in GROUP_ORDER:
+            if grp in g and isinstance(g[grp], h5py.Group):
+                for name, ds in g[grp].items():
+                    if isinstance(ds, h5py.Dataset) and not name.startswith(HIDDEN_PREFIX):
+                        fields[f"{grp}/{name}"] = dataset_entry(ds.id)
+        contact = attrs_json(read_attrs(g["contact"])) if "contact" in g else "{}"
+        rows.append((sid, int(attrs.get("num_frames", 0)), attrs_json(attrs), contact, fields))
+    return rows
+
+
+def consolidate(h5: h5py.File) -> None:
+    """(Re)build ``/index`` of a file open for writing from its contents (e.g. at the end of a merge)."""
+    write_index(h5, index_rows_from_file(h5))

@@ -1,11 +1,15 @@
 """Reading reference files: version-checked open, whole sequences, windows ``[t, t+H)``, metadata, meshes.
 
-Window reads go through low-level ``h5py.h5d`` ids with a hyperslab selection, so only the chunks a window
-touches are read and decompressed, with little per-call overhead.
+Uncompressed datasets are contiguous and read by file offset (``os.preadv`` straight into the output array);
+their offsets and every sequence's attributes come from the consolidated ``/index`` when it is current, so a
+window costs no HDF5 call.  Compressed (chunked) datasets go through low-level ``h5py.h5d`` ids with a
+hyperslab selection, so only the chunks a window touches are read and decompressed.
 """
 
 from __future__ import annotations
 
+import json
+import os
 from collections import OrderedDict
 from collections.abc import Iterable
 from pathlib import Path
@@ -16,14 +20,29 @@ import numpy as np
 from interprior import __version__
 from interprior.errors import FormatVersionError, InputError
 from interprior.reference import schema as S
-from interprior.reference.layout import HIDDEN_PREFIX, STATIC_FIELDS, _attr_value, _strings, read_attrs
+from interprior.reference.layout import (
+    GROUP_ORDER,
+    HIDDEN_PREFIX,
+    INDEX_ABSENT,
+    INDEX_GROUP,
+    INDEX_KEY_ATTR,
+    INDEX_VERSION,
+    STATIC_FIELDS,
+    _attr_value,
+    _strings,
+    dataset_entry,
+    read_attrs,
+)
 
 MAX_OPEN_SEQUENCES = 2048
 """Sequences whose dataset ids a :class:`ReferenceFile` keeps open (least recently used are closed)."""
 
 
 def open_h5_checked(path: str | Path, mode: str = "r", **h5_kwargs) -> h5py.File:
-    """Open a reference file, refusing non-reference files and newer format versions with a clear message."""
+    """Open a reference file, refusing non-reference files and newer format versions with a clear message.
+
+    Opening for writing (any ``mode`` but ``"r"``) drops the consolidated ``/index``
+    (:func:`interprior.reference.layout.consolidate` rebuilds it)."""
     path = Path(path)
     if not path.exists():
         raise InputError(path, None, "file not found")
@@ -48,14 +67,27 @@ def open_h5_checked(path: str | Path, mode: str = "r", **h5_kwargs) -> h5py.File
     if version < 1:
         h5.close()
         raise InputError(path, "format_version", f"invalid format version {version}")
+    if mode != "r":  # whoever writes may move datasets: the consolidated index is no longer to be trusted
+        drop_index(h5)
     return h5
+
+
+def drop_index(h5: h5py.File) -> None:
+    """Delete the consolidated ``/index`` and its root key (call before changing a file's layout in place)."""
+    if INDEX_KEY_ATTR in h5.attrs:
+        del h5.attrs[INDEX_KEY_ATTR]
+    if INDEX_GROUP in h5:
+        del h5[INDEX_GROUP]
 
 
 class ReferenceFile:
     """Read access to one reference file: metadata, whole sequences and windows ``[start, start+length)``.
 
-    Only the datasets (and, for windows, the chunks) asked for are read.  Use as a context manager or call
-    :meth:`close`.
+    Only the datasets (and, for windows, the frames) asked for are read.  Uncompressed data is stored contiguous
+    and read by file offset (one ``preadv`` per dataset, no HDF5 call per read); each sequence's offsets and
+    attributes come from the file's consolidated ``/index`` when it is current, otherwise from its HDF5 objects
+    (opened once, then cached).  Compressed or chunked datasets are read through HDF5 hyperslabs.  Use as a
+    context manager or call :meth:`close`.
     """
 
     def __init__(self, path: str | Path):
@@ -64,10 +96,14 @@ class ReferenceFile:
         # cheaply (HDF5 then decompresses straight into the output buffer)
         self.h5 = open_h5_checked(self.path, rdcc_nbytes=0)
         self._seqs = self.h5["sequences"] if "sequences" in self.h5 else {}
-        self._handles: OrderedDict[str, tuple] = OrderedDict()  # LRU of per-sequence dataset ids
+        self._handles: OrderedDict[str, tuple] = OrderedDict()  # LRU of per-sequence records
         self._mspaces: dict[tuple, h5py.h5s.SpaceID] = {}
         self._embodiments: dict[str, S.Embodiment] | None = None
         self._objects: dict[str, S.ObjectMesh] | None = None
+        self._ids: list[str] | None = None
+        self._fh = open(self.path, "rb", buffering=0)  # noqa: SIM115  (raw reads by offset; closed in close())
+        self._size = os.fstat(self._fh.fileno()).st_size
+        self._index: _Index | None | bool = None  # None: not loaded yet; False: absent or stale
 
     def __enter__(self) -> ReferenceFile:
         return self
@@ -78,11 +114,15 @@ class ReferenceFile:
     def close(self) -> None:
         self._handles.clear()
         self._mspaces.clear()
+        self._fh.close()
         self.h5.close()
 
     @property
     def attrs(self) -> dict:
-        return read_attrs(self.h5)
+        """The file attributes (without ``index_key``, which only tells whether ``/index`` is current)."""
+        a = read_attrs(self.h5)
+        a.pop(INDEX_KEY_ATTR, None)
+        return a
 
     @property
     def fps(self) -> float:
@@ -90,13 +130,20 @@ class ReferenceFile:
 
     @property
     def sequence_ids(self) -> list[str]:
-        return [k for k in self._seqs.keys() if not k.startswith(HIDDEN_PREFIX)]
+        if self._ids is None:
+            self._ids = [k for k in self._seqs.keys() if not k.startswith(HIDDEN_PREFIX)]
+        return list(self._ids)
 
     def __len__(self) -> int:
         return len(self.sequence_ids)
 
     def __contains__(self, seq_id: str) -> bool:
         return seq_id in self._seqs
+
+    @property
+    def has_index(self) -> bool:
+        """Whether the file's consolidated ``/index`` is present and current (checked on first use)."""
+        return bool(self._get_index())
 
     @property
     def embodiments(self) -> dict[str, S.Embodiment]:
@@ -126,34 +173,69 @@ class ReferenceFile:
 
     def meta(self, seq_id: str) -> S.SequenceMeta:
         """Provenance attributes of one sequence (no arrays are read)."""
+        h = self._handles.get(seq_id)
+        if h is not None:
+            return h[0]
+        idx = self._get_index()
+        if idx and seq_id in idx.row:
+            meta = idx.meta(seq_id)
+            if meta is not None:
+                return meta
         return meta_from_attrs(read_attrs(self._group(seq_id)))
 
     def num_frames(self, seq_id: str) -> int:
+        idx = self._get_index()
+        if idx and seq_id in idx.row:
+            return int(idx.num_frames[idx.row[seq_id]])
         return int(self._group(seq_id).attrs["num_frames"])
 
+    # ------------------------------------------------------------------------------------------ records
+    def _get_index(self):
+        if self._index is None:
+            self._index = _Index.load(self) or False
+        return self._index
+
     def _datasets(self, seq_id: str) -> tuple:
-        """Cached per-sequence handles: (meta, num_frames, [(key, low-level dataset id, shape, dtype, timed)],
-        contact attrs).  Low-level ``h5py.h5d`` ids skip the high-level wrappers' per-call overhead."""
+        """Cached per-sequence record ``(meta, num_frames, fields, contact attrs)``, ``fields`` a list of
+        ``(key, dataset id or None, shape, dtype, timed, file space or None, file offset or None)``."""
         h = self._handles.get(seq_id)
         if h is None:
-            g = self._group(seq_id)
-            meta = self.meta(seq_id)
-            dsets = []
-            for grp in ("human", "object", "contact"):
-                if grp in g:
-                    for name, ds in g[grp].items():
-                        if isinstance(ds, h5py.Dataset) and not name.startswith(HIDDEN_PREFIX):
-                            key = f"{grp}/{name}"
-                            dsets.append((key, ds.id, ds.shape, ds.dtype, key not in STATIC_FIELDS and ds.ndim > 0,
-                                          ds.id.get_space()))
-            contact_attrs = read_attrs(g["contact"]) if "contact" in g else {}
-            h = (meta, int(g.attrs["num_frames"]), dsets, contact_attrs)
+            h = self._record(seq_id)
             self._handles[seq_id] = h
             if len(self._handles) > MAX_OPEN_SEQUENCES:  # bound open ids (each holds an HDF5 chunk cache)
                 self._handles.popitem(last=False)
         else:
             self._handles.move_to_end(seq_id)
         return h
+
+    def _record(self, seq_id: str, use_index: bool = True) -> tuple:
+        idx = self._get_index() if use_index else None
+        if idx and seq_id in idx.row:
+            rec = idx.record(self, seq_id)
+            if rec is not None:
+                return rec
+        g = self._group(seq_id)
+        attrs = read_attrs(g)
+        meta = meta_from_attrs(attrs)
+        dsets = []
+        for grp in GROUP_ORDER:
+            if grp in g:
+                for name, ds in g[grp].items():
+                    if isinstance(ds, h5py.Dataset) and not name.startswith(HIDDEN_PREFIX):
+                        key = f"{grp}/{name}"
+                        off, shape, dtype = dataset_entry(ds.id)
+                        dsets.append(self._field(seq_id, key, ds.id, shape, dtype, off))
+        contact_attrs = read_attrs(g["contact"]) if "contact" in g else {}
+        return meta, int(attrs["num_frames"]), dsets, contact_attrs
+
+    def _field(self, seq_id: str, key: str, dsid, shape: tuple, dtype: np.dtype, off: int) -> tuple:
+        timed = key not in STATIC_FIELDS and len(shape) > 0
+        nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        if off < 0 or off + nbytes > self._size:
+            if dsid is None:
+                dsid = h5py.h5d.open(self.h5.id, f"sequences/{seq_id}/{key}".encode())
+            return key, dsid, shape, dtype, timed, dsid.get_space(), None
+        return key, None, shape, dtype, timed, None, off
 
     def read_arrays(self, seq_id: str, start: int = 0, length: int | None = None) -> dict[str, np.ndarray]:
         """The raw arrays of a sequence (or of frames ``[start, start+length)``) keyed ``group/name``."""
@@ -163,14 +245,18 @@ class ReferenceFile:
             raise InputError(self.path, f"sequences/{seq_id}",
                              f"window [{start}, {stop}) is outside the sequence's {T} frames")
         out = {}
-        for key, dsid, shape, dtype, timed, fspace in dsets:
-            if not timed or (start == 0 and stop == shape[0]):
-                arr = np.empty(shape, dtype=dtype)
+        for key, dsid, shape, dtype, timed, fspace, off in dsets:
+            whole = not timed or (start == 0 and stop == shape[0])
+            wshape = shape if whole else (stop - start,) + shape[1:]
+            arr = np.empty(wshape, dtype=dtype)
+            if off is not None:
+                if arr.size:
+                    row = arr.nbytes // wshape[0] if not whole else 0
+                    self._pread(arr, off + start * row, f"sequences/{seq_id}/{key}")
+            elif whole:
                 if arr.size:
                     dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
             else:
-                wshape = (stop - start,) + shape[1:]
-                arr = np.empty(wshape, dtype=dtype)
                 fspace.select_hyperslab((start,) + (0,) * (len(shape) - 1), wshape)
                 mspace = self._mspaces.get(wshape)
                 if mspace is None:
@@ -179,8 +265,12 @@ class ReferenceFile:
             out[key] = arr
         return out
 
+    def _pread(self, arr: np.ndarray, offset: int, field: str) -> None:
+        if read_into(self._fh, [arr], offset) != arr.nbytes:
+            raise InputError(self.path, field, "file is shorter than its datasets (truncated?)")
+
     def read_window(self, seq_id: str, start: int, length: int | None) -> S.Sequence:
-        """Frames ``[start, start+length)`` of ``seq_id`` (all fields) without reading the other chunks."""
+        """Frames ``[start, start+length)`` of ``seq_id`` (all fields) without reading the other frames."""
         meta, _, _, contact_attrs = self._datasets(seq_id)
         arrays = self.read_arrays(seq_id, start, length)
         return sequence_from_arrays(seq_id, meta, arrays, contact_attrs)
@@ -192,6 +282,109 @@ class ReferenceFile:
     def iter_sequences(self, ids: Iterable[str] | None = None):
         for sid in ids if ids is not None else self.sequence_ids:
             yield self.read_sequence(sid)
+
+
+def read_into(fh, buffers: list, offset: int) -> int:
+    """Read consecutive file bytes from ``offset`` straight into ``buffers`` (C-contiguous numpy arrays);
+    returns the number of bytes read, less than their total only at the end of the file.  ``os.preadv`` where
+    available (one system call for all buffers, no intermediate copy), short reads continued."""
+    views = [memoryview(b).cast("B") for b in buffers]
+    total = 0
+    while views:
+        if _HAS_PREADV:
+            n = os.preadv(fh.fileno(), views, offset + total)
+        else:  # pragma: no cover - platforms without preadv
+            fh.seek(offset + total)
+            n = fh.readinto(views[0]) or 0
+        if n <= 0:
+            break
+        total += n
+        while views and n >= views[0].nbytes:
+            n -= views.pop(0).nbytes
+        if views and n:
+            views[0] = views[0][n:]
+    return total
+
+
+_HAS_PREADV = hasattr(os, "preadv")
+
+
+class _Index:
+    """The consolidated ``/index`` of a file (``docs/format.md``), trusted only while current: its ``key``
+    equals the root's ``index_key``, it lists exactly the file's sequences, and a spot check of up to
+    :data:`INDEX_SPOT_CHECKS` sequences agrees with their HDF5 objects."""
+
+    def __init__(self, g: h5py.Group):
+        self.ids = _strings(g["sequence_ids"])
+        self.row = {sid: i for i, sid in enumerate(self.ids)}
+        self.num_frames = g["num_frames"][()]
+        self.attrs_json = g["attrs_json"][()]
+        self.contact_json = g["contact_attrs_json"][()]
+        self.fields = _strings(g["fields"])
+        self.dtypes = [np.dtype(d) for d in _strings(g["dtypes"])]
+        self.offsets = g["offsets"][()]
+        self.shapes = g["shapes"][()]
+        self._metas: dict[str, S.SequenceMeta] = {}
+
+    @classmethod
+    def load(cls, ref: ReferenceFile):
+        h5 = ref.h5
+        key = _attr_value(h5.attrs.get(INDEX_KEY_ATTR, ""))
+        if not key or INDEX_GROUP not in h5:
+            return None
+        g = h5[INDEX_GROUP]
+        if _attr_value(g.attrs.get("key", "")) != key or int(g.attrs.get("index_version", 0)) != INDEX_VERSION:
+            return None
+        try:
+            idx = cls(g)
+        except (KeyError, ValueError, TypeError, OSError):
+            return None
+        if sorted(idx.ids) != sorted(ref.sequence_ids) or idx.offsets.shape != (len(idx.ids), len(idx.fields)):
+            return None
+        n = len(idx.ids)
+        for i in sorted({0, n // 3, (2 * n) // 3, n - 1})[:INDEX_SPOT_CHECKS] if n else []:
+            if not idx._agrees(ref, idx.ids[i]):
+                return None
+        return idx
+
+    def _agrees(self, ref: ReferenceFile, sid: str) -> bool:
+        a, b = self.record(ref, sid), ref._record(sid, use_index=False)
+        if a is None:
+            return True  # this sequence is read from its HDF5 objects anyway
+        fa = [(k, s, d, o) for k, _, s, d, _, _, o in a[2]]
+        fb = [(k, s, d, o) for k, _, s, d, _, _, o in b[2]]
+        return a[0] == b[0] and a[1] == b[1] and fa == fb and a[3] == b[3]
+
+    def meta(self, sid: str) -> S.SequenceMeta | None:
+        m = self._metas.get(sid)
+        if m is None:
+            raw = self.attrs_json[self.row[sid]]
+            raw = raw.decode("utf-8") if isinstance(raw, bytes) else raw
+            if not raw:
+                return None
+            m = self._metas[sid] = meta_from_attrs(json.loads(raw))
+        return m
+
+    def record(self, ref: ReferenceFile, sid: str) -> tuple | None:
+        """The same record as :meth:`ReferenceFile._record` builds from HDF5, or None (then read from HDF5)."""
+        i = self.row[sid]
+        meta = self.meta(sid)
+        raw = self.contact_json[i]
+        raw = raw.decode("utf-8") if isinstance(raw, bytes) else raw
+        if meta is None or not raw:
+            return None
+        offs, shapes = self.offsets[i], self.shapes[i]
+        dsets = []
+        for j in np.flatnonzero(offs != INDEX_ABSENT).tolist():
+            shape = tuple(int(x) for x in shapes[j] if x >= 0)
+            off = int(offs[j])
+            key = self.fields[j]
+            dsets.append(ref._field(sid, key, None, shape, self.dtypes[j], off))
+        return meta, int(self.num_frames[i]), dsets, json.loads(raw)
+
+
+INDEX_SPOT_CHECKS = 4
+"""Sequences whose index entries are compared with their HDF5 objects when a file is opened."""
 
 
 def open_reference(path: str | Path) -> ReferenceFile:
