@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import statistics
 import time
 from pathlib import Path
 
@@ -29,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FIX = (ROOT / ".." / "shared" / "fixtures").resolve()
 CLIPS = ("OMOMO_new/sub2_largetable_000.pt", "OMOMO_new/sub2_woodchair_010.pt", "OMOMO/sub8_plasticbox_005.pt",
          "OMOMO_retarget/sub2_largetable_000.pt")  # fmt: skip
-COLUMNS = ("frames", "cpu_s", "frames_per_s", "contact_error_m", "foot_sliding_frac", "pen_floor_frac",
+COLUMNS = ("frames", "cpu_s", "frames_per_s", "frames_per_s_median", "contact_error_m", "foot_sliding_frac", "pen_floor_frac",
            "pen_floor_max_m", "pen_object_frac", "pen_object_max_m", "keypoint_error_m", "jerk_rad_s3",
            "max_dof_vel_rad_s", "self_collision_frac", "limit_violation_frac")  # fmt: skip
 
@@ -61,17 +62,20 @@ def run_method(method: str, seqs, objs, grids, reps: int) -> tuple[dict, dict]:
     names = [list(INTERMIMIC_BODY_NAMES)] * len(seqs)
     cfg = RetargetConfig(method=method, contacts=False, metrics=False)
     robot = load_robot(cfg.robot)
-    best, res = float("inf"), None
-    wall = float("inf")
+    res, cpu, walls = None, [], []
     for _ in range(reps):
         t0, w0 = time.process_time(), time.perf_counter()
         res = retarget_sequences(seqs, names, objs, cfg, grids)
-        best, wall = min(best, time.process_time() - t0), min(wall, time.perf_counter() - w0)
+        cpu.append(time.process_time() - t0)
+        walls.append(time.perf_counter() - w0)
+    best, wall = min(cpu), min(walls)
     per = {r.sequence.sequence_id: retarget_metrics(r.sequence, s, names[0], robot, grids.get(s.meta.object_id))
            for r, s in zip(res, seqs, strict=True)}  # fmt: skip
     summ = summarize(per)
     frames = sum(s.num_frames for s in seqs)
-    summ.update(frames=frames, cpu_s=best, wall_s=wall, frames_per_s=frames / best)
+    med = statistics.median(cpu)
+    summ.update(frames=frames, cpu_s=best, wall_s=wall, frames_per_s=frames / best, cpu_s_reps=cpu,
+                cpu_s_median=med, frames_per_s_median=frames / med)  # fmt: skip
     return summ, per
 
 
@@ -112,7 +116,8 @@ def main() -> None:
     Console().print(f"object SDF grids (once per object, shared by both): {t_grid:.2f} CPU s for {len(grids)} objects")
     out = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
            "torch": torch.__version__, "sdf_grid_cpu_s": t_grid, "rows": rows, "per_sequence": per,
-           "note": "cpu_s = time.process_time() of retarget_sequences (targets + solve + MuJoCo FK), best of reps"}
+           "note": "cpu_s = time.process_time() of retarget_sequences (targets + solve + MuJoCo FK), best of reps "
+                   "(cpu_s_reps: every rep, the first includes loading the numba kernels from their on-disk cache)"}
     path = ROOT / "benchmarks" / "results" / "retarget.json"
     atomic_write_text(path, json.dumps(out, indent=1, default=float))
     print(f"wrote {path}")
@@ -122,7 +127,7 @@ def main() -> None:
         "foot_sliding": ours["foot_sliding_frac"] <= gmr["foot_sliding_frac"],
         "penetration": ours["pen_object_frac"] <= gmr["pen_object_frac"] and ours["pen_floor_frac"] <= gmr["pen_floor_frac"],
         "speed": ours["frames_per_s"] >= gmr["frames_per_s"],
-        "speed_1000fps": ours["frames_per_s"] >= 1000,
+        "speed_1000fps": ours["frames_per_s_median"] >= 1000,
         "no_object_penetration_beyond_1cm": ours["pen_object_frac"] == 0.0,
     }
     print("ours better/at least as good:", json.dumps(verdict))

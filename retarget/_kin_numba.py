@@ -127,3 +127,51 @@ def points_kernel(pos, rot, body, local, out):  # pragma: no cover
             lz = local[k, 2]
             for i in range(3):
                 out[f, k, i] = pos[f, b, i] + rot[f, b, i, 0] * lx + rot[f, b, i, 1] * ly + rot[f, b, i, 2] * lz
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _to_object(pc, obj_pos, obj_rot, f, k, out):  # pragma: no cover
+    """``out = R_f' (pc[f,k] - o_f)``: the sample in the object frame."""
+    dx = pc[f, k, 0] - obj_pos[f, 0]
+    dy = pc[f, k, 1] - obj_pos[f, 1]
+    dz = pc[f, k, 2] - obj_pos[f, 2]
+    for j in range(3):
+        out[j] = dx * obj_rot[f, 0, j] + dy * obj_rot[f, 1, j] + dz * obj_rot[f, 2, j]
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def object_near_kernel(pc, obj_pos, obj_rot, box, reach, counts):  # pragma: no cover
+    """Pass 1 of :func:`object_near_fill_kernel`: ``counts (T,)`` of the samples ``pc (T,P,3)`` m (world) whose
+    object-frame position lies strictly inside the box ``box (T,2,3)`` m (low, high) grown by ``reach (P,)`` m."""
+    T, P = pc.shape[0], pc.shape[1]
+    q = np.empty(3)
+    for f in range(T):
+        c = 0
+        for k in range(P):
+            _to_object(pc, obj_pos, obj_rot, f, k, q)
+            r = reach[k]
+            if (box[f, 0, 0] - r < q[0] < box[f, 1, 0] + r and box[f, 0, 1] - r < q[1] < box[f, 1, 1] + r
+                    and box[f, 0, 2] - r < q[2] < box[f, 1, 2] + r):
+                c += 1
+        counts[f] = c
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def object_near_fill_kernel(pc, obj_pos, obj_rot, box, reach, offsets, frames, samples, local):  # pragma: no cover
+    """Pass 2: the frame index, sample index and object-frame position ``local (M,3)`` m of every sample counted by
+    :func:`object_near_kernel`, frame-major (``offsets (T,)`` = exclusive prefix sum of the counts)."""
+    T, P = pc.shape[0], pc.shape[1]
+    q = np.empty(3)
+    for f in range(T):
+        m = offsets[f]
+        for k in range(P):
+            _to_object(pc, obj_pos, obj_rot, f, k, q)
+            r = reach[k]
+            if (box[f, 0, 0] - r < q[0] < box[f, 1, 0] + r and box[f, 0, 1] - r < q[1] < box[f, 1, 1] + r
+                    and box[f, 0, 2] - r < q[2] < box[f, 1, 2] + r):
+                frames[m] = f
+                samples[m] = k
+                local[m, 0] = q[0]
+                local[m, 1] = q[1]
+                local[m, 2] = q[2]
+                m += 1

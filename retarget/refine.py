@@ -33,18 +33,17 @@ def frame_clearance(tree: K.KinematicTree, prob, x: torch.Tensor, frames: torch.
     """``(M,)`` m: least clearance ``sdf(centre) - radius`` over the collision samples of each frame of ``x``
     (``frames (M,)`` sorted frame indices, default all) against the problem's object (+inf where no sample is
     within the object's bounding sphere); ``compiled``: numba FK (:func:`interprior.retarget.kinematics.forward`)."""
-    from interprior.retarget.solver import _radius, near_object
+    from interprior.retarget.solver import _radius, object_near
 
     f = torch.arange(len(x)) if frames is None else frames
     rad = _radius(prob)
     fk = K.forward(tree, x[f], prob.root_ref[f], compiled)
     pc = K.points_world(fk, prob.col_body, prob.col_local, compiled)
-    local = (pc - prob.obj_pos[f, None]) @ prob.obj_rot[f]
-    near = near_object(dataclasses.replace(prob, obj_box=None if prob.obj_box is None else prob.obj_box[f]), local,
-                       rad)
+    near, local = object_near(pc, prob.obj_pos[f], prob.obj_rot[f], None if prob.obj_box is None else prob.obj_box[f],
+                              prob.obj_radius, rad, compiled)  # fmt: skip
     out = torch.full((len(f),), float("inf"), dtype=x.dtype)
     if len(near[0]):
-        sd, _ = prob.sdf(local[near], f[near[0]])
+        sd, _ = prob.sdf(local, f[near[0]])
         out.scatter_reduce_(0, near[0], sd - rad[near[1]], reduce="amin")
     return out
 

@@ -357,9 +357,9 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         # object non-penetration through the SDF (sparse active set)
         guard = None  # (rows near the object, allowed inward motion (m)) for the step guard
         if obj_on:
-            local = (pc - prob.obj_pos[:, None]) @ prob.obj_rot  # object frame, row vectors
-            near = near_object(prob, local, rad + cfg.object_margin)
-            sd_near, grad_near = prob.sdf(local[near], near[0])
+            near, local = object_near(pc, prob.obj_pos, prob.obj_rot, prob.obj_box, prob.obj_radius,
+                                      rad + cfg.object_margin, cfg.kernels)  # fmt: skip
+            sd_near, grad_near = prob.sdf(local, near[0])
             sd_near = sd_near - rad[near[1]]  # clearance of the swept sphere
             # rows: samples inside the margin; with the step guard also those within object_zone of it
             zone = sd_near < cfg.object_margin + (cfg.object_zone if cfg.object_step > 0 else 0.0)
@@ -490,6 +490,39 @@ def _object_step_scale(d: torch.Tensor, frames: torch.Tensor, change: torch.Tens
     inward = -change
     ratio = torch.where(inward > allowed, allowed / inward.clamp(min=1e-12), torch.ones_like(inward))
     return torch.ones(len(d), dtype=d.dtype).scatter_reduce_(0, frames, ratio, reduce="amin")
+
+
+def object_near(pc: torch.Tensor, obj_pos: torch.Tensor, obj_rot: torch.Tensor, obj_box: torch.Tensor | None,
+                obj_radius: float, reach: torch.Tensor, compiled: bool = False
+                ) -> tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor]:
+    """The samples ``pc (T,P,3)`` m (world) that can be within ``reach (P,)`` m of the object posed at ``obj_pos
+    (T,3)`` m / ``obj_rot (T,3,3)``: ``((frame (M,), sample (M,)), object-frame position (M,3) m)``, frame-major, by
+    :func:`near_object`'s rule.  ``compiled`` (and a grid box): transform and box test fused in one numba pass
+    (:func:`interprior.retarget._kin_numba.object_near_kernel`) instead of the (T,P,3) torch temporaries."""
+    kern = K.compiled_kernels() if compiled and obj_box is not None else None
+    if kern is None:
+        local = (pc - obj_pos[:, None]) @ obj_rot  # object frame, row vectors
+        near = near_object(_BoxOnly(obj_box, obj_radius), local, reach)
+        return near, local[near]
+    dt = np.float32 if pc.dtype == torch.float32 else np.float64
+    args = tuple(np.ascontiguousarray(a.numpy(), dtype=dt) for a in (pc, obj_pos, obj_rot, obj_box,
+                                                                       torch.broadcast_to(reach, pc.shape[1:2])))
+    counts = np.empty(len(pc), np.int64)
+    kern.object_near_kernel(*args, counts)
+    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    m = int(counts.sum())
+    frames, samples = torch.empty(m, dtype=torch.int64), torch.empty(m, dtype=torch.int64)
+    local = torch.empty(m, 3, dtype=pc.dtype)
+    kern.object_near_fill_kernel(*args, offsets, frames.numpy(), samples.numpy(), local.numpy())
+    return (frames, samples), local
+
+
+@dataclass
+class _BoxOnly:
+    """The two fields of :class:`Problem` that :func:`near_object` reads."""
+
+    obj_box: torch.Tensor | None
+    obj_radius: float
 
 
 def near_object(prob: Problem, local: torch.Tensor, reach) -> tuple[torch.Tensor, torch.Tensor]:

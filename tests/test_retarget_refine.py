@@ -176,3 +176,25 @@ def test_reseed_interpolates_between_clean_neighbours_within_a_sequence():
     assert out[3:6, 0].tolist() == pytest.approx([20 + 40 * 1 / 4, 20 + 40 * 2 / 4, 20 + 40 * 3 / 4])  # 2 -> 6
     assert out[8:10, 0].tolist() == [70.0, 70.0]  # only the earlier side belongs to this sequence
     assert torch.equal(out[~bad], x[~bad])
+
+
+def test_compiled_object_near_equals_the_torch_culling():
+    from interprior.geometry import rotations as R
+
+    if K.compiled_kernels() is None:
+        pytest.skip("numba kernels unavailable")
+    rng = np.random.default_rng(7)
+    T, P = 6, 50
+    pc = torch.from_numpy(rng.uniform(-0.6, 0.6, size=(T, P, 3)))
+    obj_pos = torch.from_numpy(rng.normal(size=(T, 3)) * 0.05)
+    obj_rot = torch.from_numpy(R.quat_to_matrix(R.quat_normalize(rng.normal(size=(T, 4)))))
+    box = torch.tensor([[-0.3, -0.2, -0.1], [0.3, 0.2, 0.1]], dtype=torch.float64).expand(T, 2, 3).clone()
+    reach = torch.from_numpy(rng.uniform(0.0, 0.05, P))
+    (fa, sa), la = SV.object_near(pc, obj_pos, obj_rot, box, 0.5, reach, compiled=True)
+    (fb, sb), lb = SV.object_near(pc, obj_pos, obj_rot, box, 0.5, reach)
+    assert 0 < len(fa) < T * P  # some samples in, some out
+    assert torch.equal(fa, fb) and torch.equal(sa, sb) and torch.allclose(la, lb, atol=1e-12)
+    # the object-frame positions are R' (p - o), hand-computed for one row
+    m = len(fa) // 2
+    expect = obj_rot[fa[m]].T @ (pc[fa[m], sa[m]] - obj_pos[fa[m]])
+    assert torch.allclose(la[m], expect, atol=1e-12)
