@@ -12,11 +12,12 @@ other`` the rest of the env step (kernels, masks, resets, Python).
 
 Targets (issue 8): env >= 80 % of raw physics throughput; observation + reward <= 5 us per env-step at N = 1024.
 
-The kernel parts are timed twice in the same process, with the env's default fused numba kernels
-(:mod:`interprior.sim._fused_numba`) and with the torch reference kernels, so their ratio holds even on a loaded
+The kernel parts (best of ``KERNEL_REPEATS`` blocks; the env and raw rows best of ``REPEATS``) are timed twice in
+the same process, with the env's default fused numba kernels (:mod:`interprior.sim._fused_numba`,
+:mod:`interprior.sim._fused_reward`) and with the torch reference kernels, so their ratio holds even on a loaded
 machine: state read (backend arrays -> HoiState + SDF lookup; fused: :mod:`interprior.sim._fused_state`), x_t,
 goals (goal frame indices + task masks + residual + masked and full tokens, i.e. ``env._observe`` minus x_t; task
-"random", and "full" as in Stage I), reward + terminations (fused: the tracking and termination distances).
+"random", and "full" as in Stage I), reward + terminations (fused: tracking, contact and termination terms).
 
 Usage: ``python benchmarks/bench_sim.py [--quick] [--sizes 1024]``; prints a rich table and writes
 ``benchmarks/results/sim.json``.
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import inspect
 import json
 import os
 import platform
@@ -68,6 +70,8 @@ def g1_case():
 
 
 REPEATS = 3
+#: blocks for the kernel parts (cheap next to physics; the best of more blocks is steadier on a shared machine)
+KERNEL_REPEATS = 12
 
 
 @contextlib.contextmanager
@@ -77,13 +81,16 @@ def torch_reward_kernels():
     import interprior.sim.env as env_mod
     from interprior.sim import rewards as RW
 
-    tr, ct = RW.tracking_reward, env_mod.compute_terminations
-    RW.tracking_reward = functools.partial(tr, fused=False)
+    # (a tracking_reward without ``fused``, before the fused contact errors: its tracking_errors has the switch)
+    name = "tracking_reward" if "fused" in inspect.signature(RW.tracking_reward).parameters else "tracking_errors"
+    tr, ct = getattr(RW, name), env_mod.compute_terminations
+    setattr(RW, name, functools.partial(tr, fused=False))
     env_mod.compute_terminations = functools.partial(ct, fused=False)
     try:
         yield
     finally:
-        RW.tracking_reward, env_mod.compute_terminations = tr, ct
+        setattr(RW, name, tr)
+        env_mod.compute_terminations = ct
 
 
 def timed(fn, steps: int, repeats: int = REPEATS) -> tuple[float, float]:
@@ -145,20 +152,20 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
     for tag, kern, fused in (("", fused_kernel, True), ("_torch", torch_kernel, False)):
         env._kernel = kern
         with contextlib.nullcontext() if fused else torch_reward_kernels():
-            _, parts["kern" + tag] = timed(lambda f=fused: kernels(f), steps)
-        _, parts["obs" + tag] = timed(lambda f=fused: observation_vector(state, f), steps)
-        _, parts["goal" + tag] = timed(lambda: env._observe(state), steps)
+            _, parts["kern" + tag] = timed(lambda f=fused: kernels(f), steps, KERNEL_REPEATS)
+        _, parts["obs" + tag] = timed(lambda f=fused: observation_vector(state, f), steps, KERNEL_REPEATS)
+        _, parts["goal" + tag] = timed(lambda: env._observe(state), steps, KERNEL_REPEATS)
         parts["goal" + tag] -= parts["obs" + tag]
     env._kernel = fused_kernel
     task, env.cfg.task = env.cfg.task, "full"  # Stage I's goals: all revealed (masked tokens = full tokens)
-    _, parts["goal_full"] = timed(lambda: env._observe(state), steps)
+    _, parts["goal_full"] = timed(lambda: env._observe(state), steps, KERNEL_REPEATS)
     parts["goal_full"] -= parts["obs"]
     env.cfg.task = task
-    _, read_cpu = timed(env.read_state, steps)  # fused numba (the default) and the torch reference, same state
-    _, read_cpu_torch = timed(lambda: env.read_state(fused=False), steps)
-    _, rew_cpu = timed(lambda: env._rewards(state, tq, qv), steps)
+    _, read_cpu = timed(env.read_state, steps, KERNEL_REPEATS)  # fused numba (the default) and the torch reference, same state
+    _, read_cpu_torch = timed(lambda: env.read_state(fused=False), steps, KERNEL_REPEATS)
+    _, rew_cpu = timed(lambda: env._rewards(state, tq, qv), steps, KERNEL_REPEATS)
     with torch_reward_kernels():
-        _, rew_cpu_torch = timed(lambda: env._rewards(state, tq, qv), steps)
+        _, rew_cpu_torch = timed(lambda: env._rewards(state, tq, qv), steps, KERNEL_REPEATS)
     # raw physics: the same model and targets, from the reference states (noise-free) and, as the env starts its
     # episodes, from RSI states with the env's reset noise (its solver works harder there: more iterations)
     starts = lib.global_index(*lib.sample_starts(n, torch.Generator().manual_seed(0))).numpy()

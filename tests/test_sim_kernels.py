@@ -136,6 +136,29 @@ def test_sampled_masks_match_probabilities_and_persist():
     assert abs((1 - kept) - 0.18 * (1 - 0.99**51)) < 0.002
 
 
+def test_redraw_positions_is_a_bernoulli_process():
+    """step_masks picks its redrawn bits by geometric gaps: every slot independently with probability p."""
+    g = torch.Generator().manual_seed(4)
+    n, p, reps = 5000, 0.01, 400
+    counts = torch.zeros(n)
+    sizes = []
+    for _ in range(reps):
+        pos = G.redraw_positions(n, p, g)
+        assert pos.dtype == torch.long and (pos[1:] > pos[:-1]).all() and (pos >= 0).all() and (pos < n).all()
+        counts[pos] += 1
+        sizes.append(len(pos))
+    sizes = torch.tensor(sizes, dtype=torch.float64)
+    # K ~ Binomial(5000, 0.01): mean 50, variance 49.5; over 400 draws the mean has std 0.35
+    assert abs(sizes.mean().item() - 50) < 1.5 and abs(sizes.var().item() - 49.5) < 12
+    # every slot equally likely (no bias towards the start or the end of the array): halves and ends agree
+    first, last = counts[: n // 2].mean().item(), counts[n // 2:].mean().item()
+    assert abs(first - reps * p) < 0.3 and abs(last - reps * p) < 0.3
+    assert abs(counts[:200].mean().item() - reps * p) < 1.0 and abs(counts[-200:].mean().item() - reps * p) < 1.0
+    assert G.redraw_positions(10, 0.0, g).numel() == 0 and G.redraw_positions(7, 1.0, g).tolist() == list(range(7))
+    dense = torch.stack([torch.bincount(G.redraw_positions(8, 0.9, g), minlength=8) for _ in range(2000)])
+    assert dense.max() == 1 and abs(dense.float().mean().item() - 0.9) < 0.01  # high p: gaps of 1 mostly
+
+
 def test_task_masks():
     g = torch.Generator().manual_seed(3)
     base = G.sample_masks(64, 5, 52, G.MaskConfig(0.5, 0.5, 0.5), g)
