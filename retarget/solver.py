@@ -14,11 +14,15 @@ small, regularised correction).  The cost, summed over frames t:
   iteration (a warm-up without it left bodies 17 cm deep in the objects, which the penalty then undid slowly);
 * self-collision: one-sided sphere-sphere clearance on limb/torso proxy pairs;
 * priors: small pull of dofs to zero and of the root rotation vector to zero;
-* smoothness: squared first and second differences of x over time (couples frames).
+* smoothness: squared first and second differences of x over time (couples frames);
+* joint speed (off in the main solve, on in the object refinement): one-sided first-difference rows on every dof
+  beyond ``dof_speed`` rad/frame, folded into the smoothness operator as per-variable weights.
 
-Each iteration builds all residual Jacobians analytically (:mod:`interprior.retarget.kinematics`), forms the
+Each iteration builds all residual Jacobians analytically (:mod:`interprior.retarget.kinematics`; rows added
+straight into the per-frame blocks by compiled kernels, :mod:`interprior.retarget.normal_eq`), forms the
 block-banded normal equations (blocks of size n = 6 + D, bandwidth 2n from the second differences) and solves
-them with conjugate gradients preconditioned by the per-frame blocks (batched Cholesky); cost is linear in T
+them with conjugate gradients preconditioned by the per-frame blocks (:mod:`interprior.retarget.pcg`, batched
+Cholesky); cost is linear in T
 (measured: scipy's banded Cholesky took 0.65 s per solve at T = 153, PCG a few ms).  Joint limits are hard:
 each step is projected onto the box.  Frames never loop in Python.
 
@@ -34,7 +38,18 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 from interprior.retarget import kinematics as K
+from interprior.retarget.collision import (
+    _object_step_scale,
+    _sphere_box_rows,
+    box_distance,
+    near_object,
+    object_near,
+)
 from interprior.retarget.normal_eq import NormalEquations
+from interprior.retarget.pcg import _dot, _smooth_diag, _smooth_grad, _solve_pcg, smoothness_weights
+
+__all__ = ["Problem", "SolverConfig", "solve", "box_distance", "near_object", "object_near", "smoothness_weights",
+           "_dot", "_object_step_scale", "_smooth_diag", "_smooth_grad", "_solve_pcg", "_sphere_box_rows"]  # fmt: skip
 
 #: object-frame points (M,3) and their frame indices (M,) -> (signed distance (M,) m, unit outward gradient (M,3))
 SdfFn = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
@@ -139,97 +154,6 @@ def _run_ids(mask: torch.Tensor, seq_starts: np.ndarray | None = None) -> torch.
         starts[idx] = m[idx]
     ids = torch.cumsum(starts, 0) - 1
     return torch.where(mask, ids, torch.full_like(ids, -1))
-
-
-def smoothness_weights(T: int, wv: float, wa: float, starts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Squared weights of the first differences ``(T-1,)`` (x_{t+1} - x_t) and second differences ``(T-2,)``
-    (x_{t+2} - 2 x_{t+1} + x_t), zero where a difference would straddle a sequence start in ``starts`` (frame
-    indices where a new sequence begins, for several sequences solved as one batch)."""
-    cont = np.ones(max(T - 1, 0))
-    if starts is not None:
-        s = np.asarray(starts, dtype=np.int64)
-        s = s[(s > 0) & (s < T)]
-        cont[s - 1] = 0.0
-    return wv**2 * cont, wa**2 * (cont[1:] * cont[:-1] if T >= 3 else np.zeros(0))
-
-
-def _smooth_diag(mv: np.ndarray, ma: np.ndarray, T: int) -> np.ndarray:
-    """Diagonal ``(T,)`` of the smoothness matrix ``D1' diag(mv) D1 + D2' diag(ma) D2``; ``(T, n)`` when the
-    first-difference weights are per variable, ``mv (T-1, n)``."""
-    d = np.zeros((T,) + mv.shape[1:])
-    ma = ma[:, None] if d.ndim == 2 and ma.ndim == 1 else ma
-    d[:-1] += mv
-    d[1:] += mv
-    if T >= 3:
-        d[:-2] += ma
-        d[1:-1] += 4 * ma
-        d[2:] += ma
-    return d
-
-
-def _smooth_grad(x, mv, ma):
-    """``S x`` (numpy or torch ``x (T, n)``) for the smoothness matrix of :func:`_smooth_diag`."""
-    g = x * 0
-    if x.shape[0] >= 2:
-        v = (x[1:] - x[:-1]) * (mv[:, None] if mv.ndim == 1 else mv)
-        g[1:] += v
-        g[:-1] -= v
-    if x.shape[0] >= 3:
-        a = (x[2:] - 2 * x[1:-1] + x[:-2]) * ma[:, None]
-        g[2:] += a
-        g[1:-1] -= 2 * a
-        g[:-2] += a
-    return g
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> float:
-    """Inner product without BLAS (``np.vdot`` measured 2.5 ms here: BLAS threads on a loaded 2-core box),
-    accumulated in float64."""
-    return float(np.einsum("ij,ij->", a, b, dtype=np.float64))
-
-
-def _solve_pcg(H: np.ndarray, g: np.ndarray, mv: np.ndarray, ma: np.ndarray, tol: float = 1e-3,
-               max_iter: int = 20) -> tuple[np.ndarray, int]:
-    """Solve ``(blockdiag(H) + S) d = -g`` (S: per-variable first/second-difference smoothness, which couples
-    frames t and t +- 1, 2) by conjugate gradients preconditioned with the exact per-frame blocks
-    ``H_t + diag(S)_t`` (inverted once per call in float32).  Numpy: its batched small matmuls measured 5x faster than
-    torch's here.  The iteration runs in ``H``'s dtype (float32 blocks: half the memory traffic of the mat-vecs;
-    inner products accumulate in float64).  Returns (d (T, n), iterations)."""
-    T, n, _ = H.shape
-    dt = H.dtype
-    g, mv, ma = g.astype(dt), mv.astype(dt), ma.astype(dt)
-    sd = _smooth_diag(mv, ma, T).astype(dt)
-    sd = sd[:, None] if sd.ndim == 1 else sd  # (T, n)
-    P = torch.from_numpy((H + sd[..., None] * np.eye(n, dtype=dt)).astype(np.float32))
-    # float32 inverse of the per-frame blocks (a preconditioner needs no more): torch's batched Cholesky and
-    # inverse, then numpy's batched mat-vec (measured fastest of np.linalg.inv / cholesky_solve / bmm here)
-    Pinv = torch.cholesky_inverse(torch.linalg.cholesky(P)).numpy()
-
-    def matvec(v: np.ndarray) -> np.ndarray:
-        return np.matmul(H, v[..., None])[..., 0] + _smooth_grad(v, mv, ma)
-
-    def precond(v: np.ndarray) -> np.ndarray:
-        return np.matmul(Pinv, v.astype(np.float32, copy=False)[..., None])[..., 0].astype(dt, copy=False)
-
-    b = -g
-    x = precond(b)
-    r = b - matvec(x)
-    z = precond(r)
-    p = z.copy()
-    rz = _dot(r, z)
-    bn = _dot(b, b) ** 0.5 + 1e-30
-    it = 0
-    while it < max_iter and _dot(r, r) ** 0.5 > tol * bn:
-        it += 1
-        Ap = matvec(p)
-        alpha = rz / _dot(p, Ap)
-        x += alpha * p
-        r -= alpha * Ap
-        z = precond(r)
-        rz_new = _dot(r, z)
-        p = z + (rz_new / rz) * p
-        rz = rz_new
-    return x, it
 
 
 def _one_sided(value: torch.Tensor, limit: float) -> torch.Tensor:
@@ -447,97 +371,6 @@ def _dof_speed_rows(x: torch.Tensor, mv: np.ndarray, cfg: SolverConfig) -> tuple
     zero[1:, 6:] -= c
     zero[:-1, 6:] += c
     return wv, zero, float((w2 * torch.where(act, dq - lim, torch.zeros_like(dq)) ** 2).sum())
-
-
-def box_distance(q: torch.Tensor, half: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Signed distance (m, negative inside) of box-frame points ``q (..., 3)`` to boxes of half extents
-    ``half (..., 3)`` m, and the unit outward normal (box frame)."""
-    d = q.abs() - half
-    out = d.clamp(min=0)
-    outside = (out * out).sum(-1).sqrt()
-    inside = d.max(-1).values.clamp(max=0)
-    n_in = torch.nn.functional.one_hot(d.argmax(-1), 3).to(q.dtype)
-    n = torch.where((outside > 0)[..., None], out / outside.clamp(min=1e-12)[..., None], n_in) * torch.sign(q)
-    return outside + inside, n
-
-
-def _sphere_box_rows(fk, sw, self_pairs, self_boxes, margin):
-    """Self-collision rows of the sphere-box pairs where a sphere is closer than ``margin`` to a box primitive of
-    another body (exact box distance: sphere proxies of a box round its edges by 0.4 r, which let forearms sink
-    1-2 cm into the G1 torso box on the benchmark clips): ``(frames (M,), sphere body (M,), box body (M,),
-    sphere centre (M,3) m, world box normal (M,3), residual (M,) m)``; the row's Jacobian is the normal times the
-    centre's motion on the sphere body minus the same point's motion on the box body."""
-    sb, _, sr = self_pairs[:3]
-    box_body, box_pos, box_rot, box_half, sa, kb = self_boxes
-    bb = box_body[kb]
-    rb = fk.rot[:, bb] @ box_rot[kb].to(sw.dtype)  # (T, M, 3, 3) box axes in world
-    ob = fk.pos[:, bb] + (fk.rot[:, bb] @ box_pos[kb].to(sw.dtype)[:, :, None])[..., 0]
-    c = sw[:, sa]
-    q = ((c - ob)[..., None, :] @ rb)[..., 0, :]  # box frame
-    dist, n = box_distance(q, box_half[kb].to(sw.dtype))
-    gap = dist - sr[sa]
-    tt, qq = torch.nonzero(gap < margin, as_tuple=True)
-    nw = (rb[tt, qq] @ n[tt, qq, :, None])[..., 0]
-    return tt, sb[sa[qq]], bb[qq], c[tt, qq], nw, gap[tt, qq] - margin
-
-
-def _object_step_scale(d: torch.Tensor, frames: torch.Tensor, change: torch.Tensor, allowed: torch.Tensor
-                       ) -> torch.Tensor:
-    """``(T,)`` factors <= 1 on the step ``d (T, n)`` so that no watched sample moves inward (predicted clearance
-    change ``change (M,)`` = ``J (M, n) . d[frames]``) by more than ``allowed (M,)`` m in one iteration.  A sample that would jump
-    deep into a thin part (a table top entered through its edge) lands where the SDF gradient points to the far
-    faces and gets stuck between them; stopped at the surface, its gradient still points back out."""
-    inward = -change
-    ratio = torch.where(inward > allowed, allowed / inward.clamp(min=1e-12), torch.ones_like(inward))
-    return torch.ones(len(d), dtype=d.dtype).scatter_reduce_(0, frames, ratio, reduce="amin")
-
-
-def object_near(pc: torch.Tensor, obj_pos: torch.Tensor, obj_rot: torch.Tensor, obj_box: torch.Tensor | None,
-                obj_radius: float, reach: torch.Tensor, compiled: bool = False
-                ) -> tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor]:
-    """The samples ``pc (T,P,3)`` m (world) that can be within ``reach (P,)`` m of the object posed at ``obj_pos
-    (T,3)`` m / ``obj_rot (T,3,3)``: ``((frame (M,), sample (M,)), object-frame position (M,3) m)``, frame-major, by
-    :func:`near_object`'s rule.  ``compiled`` (and a grid box): transform and box test fused in one numba pass
-    (:func:`interprior.retarget._kin_numba.object_near_kernel`) instead of the (T,P,3) torch temporaries."""
-    kern = K.compiled_kernels() if compiled and obj_box is not None else None
-    if kern is None:
-        local = (pc - obj_pos[:, None]) @ obj_rot  # object frame, row vectors
-        near = near_object(_BoxOnly(obj_box, obj_radius), local, reach)
-        return near, local[near]
-    dt = np.float32 if pc.dtype == torch.float32 else np.float64
-    args = tuple(np.ascontiguousarray(a.numpy(), dtype=dt) for a in (pc, obj_pos, obj_rot, obj_box,
-                                                                       torch.broadcast_to(reach, pc.shape[1:2])))
-    counts = np.empty(len(pc), np.int64)
-    kern.object_near_kernel(*args, counts)
-    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-    m = int(counts.sum())
-    frames, samples = torch.empty(m, dtype=torch.int64), torch.empty(m, dtype=torch.int64)
-    local = torch.empty(m, 3, dtype=pc.dtype)
-    kern.object_near_fill_kernel(*args, offsets, frames.numpy(), samples.numpy(), local.numpy())
-    return (frames, samples), local
-
-
-@dataclass
-class _BoxOnly:
-    """The two fields of :class:`Problem` that :func:`near_object` reads."""
-
-    obj_box: torch.Tensor | None
-    obj_radius: float
-
-
-def near_object(prob: Problem, local: torch.Tensor, reach) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(frame, sample)`` indices of the object-frame samples ``local (T,P,3)`` m that can be within ``reach`` m
-    of the object: inside its SDF grid box grown by ``reach`` (outside, the lookup is at least the padding plus
-    the distance to the box), else inside its bounding sphere (``obj_radius + reach``).  The box is several
-    times smaller than the sphere for flat or long objects, so fewer samples go to the SDF lookup."""
-    reach = torch.as_tensor(reach, dtype=local.dtype)
-    if reach.ndim:  # per sample (P,)
-        reach = reach[None, :, None]
-    if prob.obj_box is not None:
-        lo, hi = prob.obj_box[:, None, 0] - reach, prob.obj_box[:, None, 1] + reach
-        return torch.nonzero(((local > lo) & (local < hi)).all(-1), as_tuple=True)
-    r = reach[..., 0] if reach.ndim else reach
-    return torch.nonzero((local * local).sum(-1) < (prob.obj_radius + r) ** 2, as_tuple=True)
 
 
 def _radius(prob: Problem) -> torch.Tensor:
