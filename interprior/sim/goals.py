@@ -128,7 +128,7 @@ def step_masks(masks: GoalMasks, cfg: MaskConfig = MaskConfig(), generator=None)
     The redrawn bits are picked as a Bernoulli(``p_reset``) process (:func:`redraw_positions`, ~``p_reset`` random
     numbers per bit) and get fresh Bernoulli(p) values; the rest are copied: the same law as one uniform per bit
     (redraw iff ``u < p_reset``), at 1 % of its random numbers (a 1024-env humanoid step draws ~5 k instead of
-    530 k: 2 ms -> 0.05 ms).
+    530 k: 3.9 -> 0.4 ms of CPU per step, median of 30 on the shared 2-core box; the copies are most of the rest).
     """
 
     def mix(old, p):
