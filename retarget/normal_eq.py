@@ -11,7 +11,7 @@ Two kinds of kinematic rows (the solver's keypoint/stance/hand/floor/object/self
 Backends: by default the compiled kernels of :mod:`interprior.retarget._rows_numba` evaluate each row's Jacobian
 on its non-zero columns only (root + the dofs that move its body) and add it straight into the frame's block
 (measured on the benchmark clips: the torch path's (T,K,3,35) Jacobians, gathers and packed batched ``J'J`` were
-~45 % of the solve).  The torch path (:func:`interprior.retarget.kinematics.point_jacobian` /
+~40 % of the main solve).  The torch path (:func:`interprior.retarget.kinematics.point_jacobian` /
 :func:`~interprior.retarget.kinematics.normal_jacobian_rows` + batched matmuls) is the reference and the fallback
 when numba is missing or ``INTERPRIOR_NO_NUMBA=1``; both give the same blocks up to float rounding
 (tests/test_retarget_kinematics.py).

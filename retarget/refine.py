@@ -11,7 +11,9 @@ fixes them but costs the whole batch per iteration; here each round
    *pinned* frames on each side (held at the previous solution, so position, velocity and acceleration stay
    continuous with the untouched frames),
 3. solves that sub-problem (contiguous windows, never coupled to one another) with the same terms and the stance
-   anchors of the main solve, ``refine_iterations`` Gauss-Newton steps, and writes the free frames back.
+   anchors of the main solve plus one-sided joint-speed rows (``refine_dof_speed``: a window that moves a limb far
+   must not do it in the 2-3 frames next to its pinned border), ``refine_iterations`` Gauss-Newton steps, and
+   writes the free frames back.
 
 The cost is proportional to the number of refined frames.  Frames never loop in Python.
 """
