@@ -198,3 +198,14 @@ def test_compiled_object_near_equals_the_torch_culling():
     m = len(fa) // 2
     expect = obj_rot[fa[m]].T @ (pc[fa[m], sa[m]] - obj_pos[fa[m]])
     assert torch.allclose(la[m], expect, atol=1e-12)
+
+
+def test_compiled_and_torch_paths_give_the_same_solve(robot):
+    """The whole solve (keypoints, stance, hand, object rows with the refinement's step guard, self-collision,
+    joint-speed rows, floor) through the numba kernels and through the torch reference path, in float64."""
+    if K.compiled_kernels() is None:
+        pytest.skip("numba kernels unavailable")
+    prob = _hand_in_box_problem(robot, T=12)
+    xs = [SV.solve(robot.tree, prob, SV.SolverConfig(float32=False, kernels=k))[0] for k in (True, False)]
+    assert (xs[0] - xs[1]).abs().max() < 1e-5  # summation order only (PCG stops at a relative tolerance)
+    assert _clearance(robot, prob, xs[0]).min() > -0.01
