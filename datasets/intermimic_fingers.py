@@ -60,6 +60,15 @@ _H2SLOT = {int(x): s for s, x in enumerate(SMPLH_TO_INTERMIMIC)}
 DEFECT_SOURCE_SLOT = np.array([_H2SLOT.get(int(x), -1) for x in SMPLX_TO_INTERMIMIC], dtype=np.int64)
 
 
+#: The bodies a defective file never wrote (R_Thumb1..3, parent first), their parents, their left mirrors and
+#: the mirrors' parents.
+_LOST = np.where(DEFECT_SOURCE_SLOT < 0)[0]
+_LOST_PARENT = INTERMIMIC_PARENTS[_LOST]
+_MIRROR = np.array([INTERMIMIC_BODY_NAMES.index("L" + INTERMIMIC_BODY_NAMES[k][1:]) for k in _LOST])
+_MIRROR_PARENT = INTERMIMIC_PARENTS[_MIRROR]
+assert all(p not in _LOST or p in _LOST[:j] for j, p in enumerate(_LOST_PARENT))  # parents come first
+
+
 def repair_fingers(body_pos: np.ndarray, body_quat: np.ndarray) -> np.ndarray:
     """Undo the SMPL-H-map-on-SMPL-X error (formats.md §5.9 item 3) in body positions (T, 52, 3) m.
 
@@ -71,14 +80,13 @@ def repair_fingers(body_pos: np.ndarray, body_quat: np.ndarray) -> np.ndarray:
     fixed = body_pos.copy()
     have = DEFECT_SOURCE_SLOT >= 0
     fixed[:, have] = body_pos[:, DEFECT_SOURCE_SLOT[have]]
-    for k in np.where(~have)[0]:  # R_Thumb1..3, in parent-first order
-        name = INTERMIMIC_BODY_NAMES[k]
-        mirror = INTERMIMIC_BODY_NAMES.index("L" + name[1:])
-        p_l = INTERMIMIC_PARENTS[mirror]
-        off = R.quat_rotate_inverse(body_quat[:, p_l], fixed[:, mirror] - fixed[:, p_l]).mean(axis=0)
-        off = off * np.array([1.0, -1.0, 1.0])
-        p = INTERMIMIC_PARENTS[k]
-        fixed[:, k] = fixed[:, p] + R.quat_rotate(body_quat[:, p], np.broadcast_to(off, fixed[:, p].shape))
+    # the three mean left-thumb offsets in their parents' frames, mirrored, then rotated by the right parents'
+    # rotations at once; only the chain of additions is sequential (R_Thumb2 hangs on the rebuilt R_Thumb1)
+    off = R.quat_rotate_inverse(body_quat[:, _MIRROR_PARENT], fixed[:, _MIRROR] - fixed[:, _MIRROR_PARENT])
+    off = off.mean(axis=0) * np.array([1.0, -1.0, 1.0])
+    step = R.quat_rotate(body_quat[:, _LOST_PARENT], np.broadcast_to(off, (len(fixed),) + off.shape))
+    for j, k in enumerate(_LOST):
+        fixed[:, k] = fixed[:, _LOST_PARENT[j]] + step[:, j]
     return fixed
 
 
