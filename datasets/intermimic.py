@@ -377,7 +377,7 @@ def _pt_files(top: str) -> list[tuple[str, int]]:
                     stack.append(e.path)
                 elif e.name.endswith(".pt") and e.is_file():
                     out.append((e.path, e.stat().st_size))
-    return sorted(out, key=lambda f: Path(f[0]).parts)
+    return sorted(out, key=lambda f: f[0].split(os.sep))  # = Path.parts order: every path starts with top
 
 
 def convert(item: SourceItem, options: ConvertOptions) -> Converted:

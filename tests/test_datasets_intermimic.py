@@ -290,3 +290,18 @@ def test_discover_order_and_mesh_memo(shared_fixtures):
     a.attrs["mutated"] = 1
     assert "mutated" not in _convert(NEW).objects["intermimic:largetable"].attrs
     assert not a.extra["source_sample_points"].flags.writeable  # shared: read-only
+
+
+def test_discover_order_matches_rglob_on_awkward_names(tmp_path):
+    """Folder names whose string order differs from their path-component order ('-' < '/' < '_'), nested
+    folders, a folder named like a tensor, and the split filter."""
+    for rel in ("a/sub1_x_000.pt", "a-b/sub1_y_000.pt", "a_b/sub1_z_000.pt", "a/b/sub16_w_001.pt",
+                "a.c/sub2_q_1.pt", "Z/s_t_0.pt", "a/notes.txt"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes(b"0" * 4728)
+    (tmp_path / "dir.pt").mkdir()  # not a file: not a task
+    want = [p for p in sorted(tmp_path.rglob("*.pt")) if p.is_file()]
+    items = im.discover(tmp_path, ConvertOptions())
+    assert [it.path for it in items] == [str(p) for p in want]
+    assert items[0].frames_hint == 2 and items[0].info == {"root": str(tmp_path)}
+    assert [it.key for it in im.discover(tmp_path, ConvertOptions(split="test"))] == ["b/sub16_w_001"]
