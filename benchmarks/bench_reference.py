@@ -9,7 +9,9 @@ replicated with small random offsets to ``--sequences`` sequences, plus ``contac
 * load-into-memory GB/s (``InMemoryCorpus.from_file``), cold (file evicted from the page cache with
   ``posix_fadvise(DONTNEED)``) and warm;
 * random 32-frame windows/s of all fields of a sequence from disk (``ReferenceFile.read_window``), cold and warm;
-* random 32-frame windows/s from the in-memory corpus (zero-copy ``window``) and batched (``gather`` of 256).
+* random 32-frame windows/s from the in-memory corpus (zero-copy ``window``) and batched (``gather`` of 256);
+* for ``none`` also load and disk windows of the same file without its consolidated ``/index`` (the per-object
+  read path of merged / updated / older files).
 
 Pinned to one CPU (``sched_setaffinity``), ``BLOSC_NTHREADS=1``.  Prints a rich table and writes
 ``benchmarks/results/reference.json``.
@@ -135,7 +137,33 @@ def memory_windows(mem: InMemoryCorpus, n: int, rng, batch: int = 10_000) -> tup
     return single, best, batched
 
 
-def bench_filter(corpus: S.Corpus, filt: str, tmp: Path, n_windows: int, raw: int, frames: int) -> dict:
+def read_figures(path: Path, n_windows: int, rng) -> dict:
+    """Load-into-memory (cold once, warm twice) and disk windows (cold, warm) of an existing file."""
+    cold = evict(path)
+    with Clock() as lc:
+        mem = InMemoryCorpus.from_file(path)
+    best_load = 0.0
+    for _ in range(2):
+        del mem  # free the previous copy first: the figure is one load, not two corpora in memory
+        with Clock() as lw:
+            mem = InMemoryCorpus.from_file(path)
+        best_load = max(best_load, mem.nbytes / lw.wall / 1e9)
+    evict(path)
+    disk_cold, _, _ = disk_windows(path, n_windows, rng)
+    disk_warm, disk_cpu, disk_best = disk_windows(path, n_windows, rng)
+    with io.open_reference(path) as ref:
+        indexed = ref.has_index
+    return {"indexed": indexed, "load_GBps_cold": mem.nbytes / lc.wall / 1e9 if cold else None,
+            "load_GBps": mem.nbytes / lw.wall / 1e9, "load_GBps_cpu": mem.nbytes / lw.cpu / 1e9,
+            "load_GBps_best": best_load, "disk_windows_per_s_cold": disk_cold if cold else None,
+            "disk_windows_per_s": disk_warm, "disk_windows_per_s_cpu": disk_cpu, "disk_windows_per_s_best": disk_best,
+            "_mem": mem}
+
+
+def bench_filter(corpus: S.Corpus, filt: str, tmp: Path, n_windows: int, raw: int, frames: int,
+                 no_index: bool = False) -> list[dict]:
+    """Figures of one filter; with ``no_index`` also the same file without its ``/index`` (as merged or updated
+    files are until ``consolidate_file``): the per-object read path."""
     path = tmp / f"bench_{filt}.h5"
     with Clock() as w:
         io.write_corpus(path, corpus, compression=filt)
@@ -148,29 +176,25 @@ def bench_filter(corpus: S.Corpus, filt: str, tmp: Path, n_windows: int, raw: in
         io.write_corpus(tmp / "part.h5", part, compression=filt)
         best_write = max(best_write, part_raw / (time.perf_counter() - t) / 1e6)
     rng = np.random.default_rng(1)
-    cold = evict(path)
-    with Clock() as lc:
-        mem = InMemoryCorpus.from_file(path)
-    best_load = 0.0
-    for _ in range(2):
-        with Clock() as lw:
-            mem = InMemoryCorpus.from_file(path)
-        best_load = max(best_load, mem.nbytes / lw.wall / 1e9)
-    evict(path)
-    disk_cold, _, _ = disk_windows(path, n_windows, rng)
-    disk_warm, disk_cpu, disk_best = disk_windows(path, n_windows, rng)
+    r = read_figures(path, n_windows, rng)
+    mem = r.pop("_mem")
     single, single_best, batched = memory_windows(mem, max(n_windows * 30, 100_000), rng)
+    del mem
+    row = {"filter": filt, "sequences": len(corpus.sequences), "frames": frames, "raw_bytes": raw,
+           "file_bytes": size, "ratio": raw / size, "bytes_per_frame": size / frames,
+           "write_MBps": raw / w.wall / 1e6, "write_MBps_cpu": raw / w.cpu / 1e6, "write_MBps_best": best_write,
+           "write_frames_per_s": frames / w.wall, **r,
+           "memory_windows_per_s": single, "memory_windows_per_s_best": single_best,
+           "memory_windows_per_s_batched": batched}
+    rows = [row]
+    if no_index:
+        io.open_h5_checked(path, "r+").close()  # opening for writing drops /index
+        r2 = read_figures(path, n_windows, np.random.default_rng(1))
+        r2.pop("_mem")
+        rows.append({**{k: (None if k.startswith(("write", "memory")) else v) for k, v in row.items()},
+                     "filter": f"{filt}, no /index", **r2})
     path.unlink()
-    return {"filter": filt, "sequences": len(corpus.sequences), "frames": frames, "raw_bytes": raw,
-            "file_bytes": size, "ratio": raw / size, "bytes_per_frame": size / frames,
-            "write_MBps": raw / w.wall / 1e6, "write_MBps_cpu": raw / w.cpu / 1e6, "write_MBps_best": best_write,
-            "write_frames_per_s": frames / w.wall,
-            "load_GBps_cold": mem.nbytes / lc.wall / 1e9 if cold else None, "load_GBps": mem.nbytes / lw.wall / 1e9,
-            "load_GBps_cpu": mem.nbytes / lw.cpu / 1e9, "load_GBps_best": best_load,
-            "disk_windows_per_s_cold": disk_cold if cold else None, "disk_windows_per_s": disk_warm,
-            "disk_windows_per_s_cpu": disk_cpu, "disk_windows_per_s_best": disk_best,
-            "memory_windows_per_s": single, "memory_windows_per_s_best": single_best,
-            "memory_windows_per_s_batched": batched}
+    return rows
 
 
 def main() -> None:
@@ -194,8 +218,8 @@ def main() -> None:
                          dict(list(corpus.sequences.items())[:args.compare_sequences]), corpus.attrs)
         for filt in args.filters.split(","):
             c = small if filt in ("gzip", "lzf") else corpus
-            rows.append(bench_filter(c, filt, tmp, args.windows, raw_bytes(c),
-                                     sum(s.num_frames for s in c.sequences.values())))
+            rows.extend(bench_filter(c, filt, tmp, args.windows, raw_bytes(c),
+                                     sum(s.num_frames for s in c.sequences.values()), no_index=filt == "none"))
             print(f"{filt}: done", flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -214,15 +238,16 @@ def main() -> None:
         return "-" if v is None else format(v, fmt)
 
     for r in rows:
-        tab.add_row(r["filter"], str(r["sequences"]), f"{r['ratio']:.3f}", f"{r['bytes_per_frame']:,.0f}",
-                    f"{r['write_MBps']:,.0f} | {r['write_MBps_cpu']:,.0f} | {r['write_MBps_best']:,.0f}",
-                    f"{r['write_frames_per_s']:,.0f}",
+        wr = "-" if r["write_MBps"] is None else (f"{r['write_MBps']:,.0f} | {r['write_MBps_cpu']:,.0f} | "
+                                                  f"{r['write_MBps_best']:,.0f}")
+        tab.add_row(r["filter"], str(r["sequences"]), f"{r['ratio']:.3f}", f"{r['bytes_per_frame']:,.0f}", wr,
+                    f(r["write_frames_per_s"], ",.0f"),
                     f"{f(r['load_GBps_cold'], '.2f')} | {r['load_GBps']:.2f} | {r['load_GBps_cpu']:.2f} | "
                     f"{r['load_GBps_best']:.2f}",
                     f"{f(r['disk_windows_per_s_cold'], ',.0f')} | {r['disk_windows_per_s']:,.0f} | "
                     f"{r['disk_windows_per_s_cpu']:,.0f} | {r['disk_windows_per_s_best']:,.0f}",
-                    f"{r['memory_windows_per_s']:,.0f} | {r['memory_windows_per_s_best']:,.0f}",
-                    f"{r['memory_windows_per_s_batched']:,.0f}")
+                    f"{f(r['memory_windows_per_s'], ',.0f')} | {f(r['memory_windows_per_s_best'], ',.0f')}",
+                    f(r["memory_windows_per_s_batched"], ",.0f"))
     console.print(tab)
     console.print("cpu = over this process's CPU time; best = best batch (write: best of 3 writes of 50 "
                   "sequences; windows: best batch of 200 / 10k), i.e. our cost with the least interference on a "

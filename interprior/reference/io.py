@@ -35,6 +35,7 @@ from interprior.reference.layout import (  # noqa: F401  (re-exported: the publi
     CREATE_KWARGS,
     DEFAULT_COMPRESSION,
     HIDDEN_PREFIX,
+    INDEX_VIA_HDF5,
     LAST_DIM,
     PER_BODY,
     RAW_KINDS,
@@ -88,6 +89,7 @@ class ReferenceWriter:
         self._h5: h5py.File | None = None
         self._bodies: dict[str, int] = {}
         self._index_rows: list[tuple] = []
+        self._seqs_id = None
 
     def __enter__(self) -> ReferenceWriter:
         self._ctx = atomic_path(self.path, suffix=".h5.tmp")
@@ -100,6 +102,7 @@ class ReferenceWriter:
 
     def __exit__(self, exc_type, exc, tb):
         assert self._h5 is not None and self._ctx is not None
+        self._seqs_id = None
         try:
             if exc_type is None:
                 write_index(self._h5, self._index_rows)
@@ -135,12 +138,13 @@ class ReferenceWriter:
         Through the low-level h5py API (groups, attributes and contiguous datasets cost a fraction of the
         high-level calls); the file layout is the same as the high-level calls would make."""
         name = check_name(self.path, "sequences", seq.sequence_id)
-        seqs = self.h5["sequences"]
-        if name in seqs:
+        if self._seqs_id is None:
+            self._seqs_id = self.h5["sequences"].id
+        if self._seqs_id.__contains__(name.encode("utf-8")):
             raise InputError(self.path, f"sequences/{name}", "sequence added twice")
         arrays = sequence_arrays(seq)
         check_sequence_arrays(self.path, seq, arrays, self._bodies.get(seq.meta.embodiment))
-        gid = create_group(seqs.id, name)
+        gid = create_group(self._seqs_id, name)
         attrs = sequence_attrs(seq)
         set_new_attrs(gid, attrs)
         T = seq.num_frames
@@ -153,7 +157,9 @@ class ReferenceWriter:
                 sub = subs[grp] = create_group(gid, grp)
             arr = np.ascontiguousarray(arr.astype(SEQUENCE_DTYPES.get(key, arr.dtype), copy=False))
             if self.compression == "none" and arr.ndim >= 1 and arr.dtype.kind in RAW_KINDS:
-                fields[key] = dataset_entry(create_contiguous(sub, ds, arr))
+                dsid = create_contiguous(sub, ds, arr)
+                off = dsid.get_offset() if arr.size else None
+                fields[key] = (INDEX_VIA_HDF5 if off is None else off, arr.shape, arr.dtype)
             else:
                 dset = write_time_dataset(h5py.Group(sub), ds, arr, self.compression,
                                           None if key in STATIC_FIELDS else T)

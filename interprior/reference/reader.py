@@ -218,14 +218,22 @@ class ReferenceFile:
         attrs = read_attrs(g)
         meta = meta_from_attrs(attrs)
         dsets = []
-        for grp in GROUP_ORDER:
-            if grp in g:
-                for name, ds in g[grp].items():
-                    if isinstance(ds, h5py.Dataset) and not name.startswith(HIDDEN_PREFIX):
-                        key = f"{grp}/{name}"
-                        off, shape, dtype = dataset_entry(ds.id)
-                        dsets.append(self._field(seq_id, key, ds.id, shape, dtype, off))
-        contact_attrs = read_attrs(g["contact"]) if "contact" in g else {}
+        contact_attrs: dict = {}
+        gid = g.id
+        for grp in GROUP_ORDER:  # low-level ids: the high-level wrappers cost more than HDF5 itself here
+            bgrp = grp.encode()
+            if not gid.__contains__(bgrp) or h5py.h5g.get_objinfo(gid, bgrp).type != h5py.h5g.GROUP:
+                continue
+            sub = h5py.h5g.open(gid, bgrp)
+            for k in range(sub.get_num_objs()):  # in HDF5's name order, as Group.items()
+                bname = sub.get_objname_by_idx(k)
+                if bname.startswith(b"__") or sub.get_objtype_by_idx(k) != h5py.h5g.DATASET:
+                    continue
+                dsid = h5py.h5d.open(sub, bname)
+                off, shape, dtype = dataset_entry(dsid)
+                dsets.append(self._field(seq_id, f"{grp}/{bname.decode('utf-8')}", dsid, shape, dtype, off))
+            if grp == "contact":
+                contact_attrs = read_attrs(h5py.Group(sub))
         return meta, int(attrs["num_frames"]), dsets, contact_attrs
 
     def _field(self, seq_id: str, key: str, dsid, shape: tuple, dtype: np.dtype, off: int) -> tuple:
