@@ -1,7 +1,8 @@
 """Fused one-pass numba kernels behind the sim's x_t observation and goal tokens (CPU, float32).
 
 Each kernel walks (env, goal, body) once and writes straight into preallocated output rows, instead of the
-~60 intermediate (N, G, B, .) tensors of the eager torch code.  The torch functions stay the reference
+~60 intermediate (N, G, B, .) tensors of the eager torch code (the goal kernel runs its body log maps first, in
+vectorised blocks of 16 bodies).  The reward-side kernels live in :mod:`interprior.sim._fused_reward`.  The torch functions stay the reference
 implementation and the fallback (GPU tensors, no numba, other dtypes): every kernel here must equal them
 (``tests/test_sim_fused.py`` compares both on random states for all task masks).  To follow the torch rounding
 closely all arithmetic is float32 in the torch expression order (constants below are float32; a Python float
