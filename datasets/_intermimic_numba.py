@@ -66,6 +66,23 @@ def _unit_wxyz(a, t, c, out, i):  # pragma: no cover - compiled
     return abs(n - 1.0)
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _wxyz_and_norm(a, t, c, out, div, i):  # pragma: no cover - compiled
+    """:func:`_unit_wxyz` without the division: the float64 wxyz components into ``out[i]`` and their divisor
+    (norm, or 1 for norms <= 1e-8) into ``div[i, 0:4]``, so one vectorised ``np.divide(out, div)`` (the same
+    correctly rounded quotients) finishes ~8k quaternions per file at SIMD speed.  Returns ``|norm - 1|``."""
+    x, y, z, w = np.float64(a[t, c]), np.float64(a[t, c + 1]), np.float64(a[t, c + 2]), np.float64(a[t, c + 3])
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    d = n if n > 1e-8 else 1.0
+    out[i, 0] = w
+    out[i, 1] = x
+    out[i, 2] = y
+    out[i, 3] = z
+    for k in range(4):
+        div[i, k] = d
+    return abs(n - 1.0)
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def finger_stats(body_pos, fingers, wrists, parents):  # pragma: no cover - compiled
     """``intermimic_fingers.finger_defect``'s measures of body positions (T, 52, 3) m (float32 or float64): the largest
@@ -100,11 +117,11 @@ def finger_stats(body_pos, fingers, wrists, parents):  # pragma: no cover - comp
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def split_kernel(a, skip, fingers, wrists, parents, body_pos, body_quat, root_quat, obj_pos, obj_quat, dof_exp,
-                 contact_h, contact_o, stats):  # pragma: no cover - compiled
+                 contact_h, contact_o, stats, body_div):  # pragma: no cover - compiled
     """Rows ``skip:`` of ``a`` (T, 591) float32 -> the named blocks (row ``t - skip``), plus the checks.
 
-    Outputs: ``body_pos`` (n, 52, 3) float32 m (as stored), ``body_quat`` (n, 52, 4), ``root_quat`` (n, 4),
-    ``obj_quat`` (n, 4) float64 unit wxyz, ``obj_pos`` (n, 3) float64 m, ``dof_exp`` (n, 51, 3) float64 exp-maps,
+    Outputs: ``body_pos`` (n, 52, 3) float32 m (as stored), ``body_quat`` (n, 52, 4) float64 wxyz still to be
+    divided by ``body_div`` (n, 52, 4) (see :func:`split`), ``root_quat`` (n, 4), ``obj_quat`` (n, 4) float64 unit wxyz, ``obj_pos`` (n, 3) float64 m, ``dof_exp`` (n, 51, 3) float64 exp-maps,
     ``contact_h`` (n, 52) / ``contact_o`` (n,) int8; ``stats`` (NUM_STATS,) float64 as the ``STAT_*`` slots.
     ``fingers``/``wrists``/``parents`` (F,): body indices of the finger bodies, their wrists and their parents.
     """
@@ -120,9 +137,9 @@ def split_kernel(a, skip, fingers, wrists, parents, body_pos, body_quat, root_qu
             pad_b |= a[t, j] != 0.0
         err_root = max(err_root, _unit_wxyz(a, t, 3, root_quat, i))
         err_obj = max(err_obj, _unit_wxyz(a, t, 321, obj_quat, i))
-        bq = body_quat[i]
+        bq, bd = body_quat[i], body_div[i]
         for b in range(52):
-            err_body = max(err_body, _unit_wxyz(a, t, 383 + 4 * b, bq, b))
+            err_body = max(err_body, _wxyz_and_norm(a, t, 383 + 4 * b, bq, bd, b))
         for j in range(156):
             body_pos[i, j // 3, j % 3] = a[t, 162 + j]
         for k in range(3):
@@ -155,5 +172,7 @@ def split(a: np.ndarray, skip: int, fingers: np.ndarray, wrists: np.ndarray, par
     out = (np.empty((n, 52, 3), np.float32), np.empty((n, 52, 4)), np.empty((n, 4)), np.empty((n, 3)),
            np.empty((n, 4)), np.empty((n, 51, 3)), np.empty((n, 52), np.int8), np.empty(n, np.int8),
            np.empty(NUM_STATS))  # fmt: skip
-    split_kernel(a, int(skip), fingers, wrists, parents, *out)
+    div = np.empty((n, 52, 4))
+    split_kernel(a, int(skip), fingers, wrists, parents, *out, div)
+    np.divide(out[1], div, out=out[1])  # the body quaternions' normalisation, SIMD (scalar divisions were 60 %)
     return out
