@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-#: Slots of the per-file statistics written by :func:`split_kernel` (read by ``intermimic._raise_on_stats``).
+#: Slots of the per-file statistics written by :func:`split_kernel` (read by ``intermimic._split_compiled``).
 STAT_INNER_ZERO_ROW, STAT_PAD_7_9, STAT_PAD_325_330 = 0, 1, 2  # first all-zero pose row (-1: none); 0/1 flags
 STAT_ROOT_NORM, STAT_OBJ_NORM, STAT_BODY_NORM = 3, 4, 5  # max |norm - 1| of each quaternion block
 STAT_CONTACT_HUMAN, STAT_CONTACT_OBJ = 6, 7  # 1: a label outside {-1, 0, 1} / {0, 1}
