@@ -132,7 +132,7 @@ def step_masks(masks: GoalMasks, cfg: MaskConfig = MaskConfig(), generator=None)
     """
 
     def mix(old, p):
-        new = old.clone()
+        new = old.clone(memory_format=torch.contiguous_format)  # flat view below
         flat = new.view(-1)
         pos = redraw_positions(flat.numel(), cfg.p_reset, generator, old.device)
         flat[pos] = torch.rand(pos.numel(), generator=generator, device=old.device) < p
