@@ -143,8 +143,7 @@ def read_figures(path: Path, n_windows: int, rng) -> dict:
     with Clock() as lc:
         mem = InMemoryCorpus.from_file(path)
     best_load = 0.0
-    for _ in range(2):
-        del mem  # free the previous copy first: the figure is one load, not two corpora in memory
+    for _ in range(2):  # the previous copy stays alive: each load fills fresh memory (page faults included)
         with Clock() as lw:
             mem = InMemoryCorpus.from_file(path)
         best_load = max(best_load, mem.nbytes / lw.wall / 1e9)

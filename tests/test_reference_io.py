@@ -14,6 +14,7 @@ from interprior.errors import FormatVersionError, InputError
 from interprior.procedural import demo_corpus
 from interprior.reference import io
 from interprior.reference import schema as S
+from interprior.reference.layout import INDEX_GROUP
 
 
 def _full_corpus(n: int = 2) -> S.Corpus:
@@ -280,3 +281,127 @@ def test_reader_keeps_a_bounded_number_of_sequences_open(tmp_path: Path, monkeyp
                 np.testing.assert_array_equal(ref.read_window(sid, 3, 5).human.body_pos, seq.human.body_pos[3:8])
                 assert len(ref._handles) <= 2
         assert list(ref._handles) == list(c.sequences)[-2:]  # the two most recently used
+
+
+# ------------------------------------------------------------------------------------------------ offsets, /index
+def _legacy_copy(src: Path, dst: Path) -> Path:
+    """The layout of the first v1 writer: every per-frame dataset chunked along time, uncompressed, no /index."""
+    with h5py.File(src, "r") as a, h5py.File(dst, "w") as b:
+        for k, v in a.attrs.items():
+            if k != "index_key":
+                b.attrs[k] = v
+        a.copy(a["embodiments"], b, "embodiments")
+        a.copy(a["objects"], b, "objects")
+        for sid, g in a["sequences"].items():
+            out = b.create_group(f"sequences/{sid}")
+            for k, v in g.attrs.items():
+                out.attrs[k] = v
+            for grp, sub in g.items():
+                og = out.create_group(grp)
+                for k, v in sub.attrs.items():
+                    og.attrs[k] = v
+                for name, ds in sub.items():
+                    T = g.attrs["num_frames"]
+                    timed = f"{grp}/{name}" not in io.STATIC_FIELDS
+                    og.create_dataset(name, data=ds[()], chunks=(io.chunk_frames(T),) + ds.shape[1:] if timed else None)
+    return dst
+
+
+def _corpus_with_edge_cases() -> S.Corpus:
+    c = _full_corpus(3)
+    seqs = list(c.sequences.values())
+    seqs[1].human.betas = np.zeros(0, np.float32)  # an empty dataset: no storage to read
+    seqs[2].contact = None  # no contact group at all
+    seqs[0].meta.extra["mirrored"] = True  # a bool: not in the JSON of /index, read from the group
+    return c
+
+
+def test_index_records_equal_the_hdf5_objects_and_legacy_files_read_the_same(tmp_path: Path):
+    from interprior.reference.dataset import InMemoryCorpus
+
+    c = _corpus_with_edge_cases()
+    new = io.write_corpus(tmp_path / "new.h5", c)
+    old = _legacy_copy(new, tmp_path / "old.h5")
+    with io.open_reference(new) as a, io.open_reference(old) as b:
+        assert a.has_index and not b.has_index
+        assert a.sequence_ids == b.sequence_ids == sorted(c.sequences)
+        assert a.attrs == b.attrs and "index_key" not in a.attrs
+        ds = a.h5[f"sequences/{a.sequence_ids[0]}/human/body_pos"]
+        assert ds.chunks is None and b.h5[ds.name].chunks is not None
+        for sid in a.sequence_ids:
+            via_index, via_h5 = a._record(sid), a._record(sid, use_index=False)
+            assert [f[0] for f in via_index[2]] == [f[0] for f in via_h5[2]]  # same fields in the same order
+            assert [f[6] for f in via_index[2]] == [f[6] for f in via_h5[2]]  # same file offsets
+            assert via_index[0] == via_h5[0] == b.meta(sid) == c.sequences[sid].meta
+            assert a.num_frames(sid) == b.num_frames(sid) == c.sequences[sid].num_frames
+            T = a.num_frames(sid)
+            for start, length in ((0, None), (0, 1), (T - 32, 32), (17, 40)):
+                ra, rb = a.read_arrays(sid, start, length), b.read_arrays(sid, start, length)
+                assert list(ra) == list(rb)
+                for k in ra:
+                    assert ra[k].dtype == rb[k].dtype and ra[k].shape == rb[k].shape
+                    np.testing.assert_array_equal(ra[k], rb[k], err_msg=k)
+            _assert_same_sequence(c.sequences[sid], a.read_sequence(sid))
+            _assert_same_sequence(c.sequences[sid], b.read_sequence(sid))
+        assert b.read_sequence(a.sequence_ids[1]).human.betas.shape == (0,)
+    ma = InMemoryCorpus.from_file(new, fields=("human/body_pos", "human/betas", "object/quat"))
+    mb = InMemoryCorpus.from_file(old, fields=("human/body_pos", "human/betas", "object/quat"))
+    assert ma.metas == mb.metas and list(ma.fields) == list(mb.fields)
+    for k in ma.fields:
+        np.testing.assert_array_equal(ma.fields[k], mb.fields[k])
+    for x, y in zip(ma.static["human/betas"], mb.static["human/betas"], strict=True):
+        np.testing.assert_array_equal(x, y)
+    want = np.concatenate([c.sequences[s].human.body_pos for s in sorted(c.sequences)])
+    np.testing.assert_array_equal(ma.fields["human/body_pos"], want)
+
+
+def test_writing_drops_the_index_and_consolidate_rebuilds_it(tmp_path: Path):
+    c = demo_corpus(3)
+    path = io.write_corpus(tmp_path / "c.h5", c)
+    sid = sorted(c.sequences)[0]
+    T = c.sequences[sid].num_frames
+    io.update_sequence_group(path, sid, "contact", {"body": np.ones((T, 52)), "object": np.ones(T)}, {"k": 1})
+    with io.open_reference(path) as ref:
+        assert not ref.has_index and INDEX_GROUP not in ref.h5
+        np.testing.assert_array_equal(ref.read_sequence(sid).contact.body, np.ones((T, 52)))
+    io.consolidate_file(path)
+    with io.open_reference(path) as ref:
+        assert ref.has_index
+        s = ref.read_sequence(sid)
+        np.testing.assert_array_equal(s.contact.body, np.ones((T, 52)))
+        assert s.contact.attrs == {"k": 1}
+        _assert_same_sequence(c.sequences[sorted(c.sequences)[1]], ref.read_sequence(sorted(c.sequences)[1]))
+    shards = [io.write_corpus(tmp_path / f"s{k}.h5", S.Corpus(c.embodiments, c.objects, {i: c.sequences[i]}))
+              for k, i in enumerate(sorted(c.sequences))]
+    merged = io.merge_references(shards, tmp_path / "m.h5")
+    with io.open_reference(merged) as ref:
+        assert not ref.has_index  # merges copy sequence groups; the per-object path reads them
+        for i in sorted(c.sequences):
+            _assert_same_sequence(c.sequences[i], ref.read_sequence(i))
+    io.consolidate_file(merged)
+    with io.open_reference(merged) as ref:
+        assert ref.has_index
+        for i in sorted(c.sequences):
+            _assert_same_sequence(c.sequences[i], ref.read_sequence(i))
+
+
+def test_an_index_made_stale_behind_our_back_is_not_trusted(tmp_path: Path):
+    c = demo_corpus(2)
+    path = io.write_corpus(tmp_path / "c.h5", c)
+    sid = sorted(c.sequences)[0]
+    new_pos = np.full_like(c.sequences[sid].human.body_pos, 7.0)
+    with h5py.File(path, "r+") as h5:  # plain h5py keeps the root's index_key
+        g = h5[f"sequences/{sid}/human"]
+        del g["body_pos"]
+        g.create_dataset("filler", data=np.zeros(1000))  # the new dataset must not land on the old bytes
+        g.create_dataset("body_pos", data=new_pos)
+        assert "index_key" in h5.attrs
+    with io.open_reference(path) as ref:
+        assert not ref.has_index  # the spot check of the first sequence disagrees with its HDF5 objects
+        np.testing.assert_array_equal(ref.read_sequence(sid).human.body_pos, new_pos)
+    io.consolidate_file(path)
+    with h5py.File(path, "r+") as h5:
+        h5.copy(h5[f"sequences/{sid}"], h5["sequences"], "added")
+    with io.open_reference(path) as ref:
+        assert not ref.has_index and "added" in ref.sequence_ids  # the index does not list every sequence
+        np.testing.assert_array_equal(ref.read_sequence("added").human.body_pos, new_pos)

@@ -18,6 +18,7 @@ import torch.utils.data
 
 from interprior.errors import InputError
 from interprior.reference import schema as S
+from interprior.reference.layout import dataset_entry
 
 DEFAULT_FIELDS = tuple(f"human/{n}" for n in S.HUMAN_FIELDS) + tuple(f"object/{n}" for n in S.OBJECT_FIELDS)
 
@@ -64,45 +65,53 @@ class InMemoryCorpus:
         Contiguous datasets are read by file offset, sorted by offset and coalesced into one ``preadv`` per run
         of adjacent byte ranges (the kernel copies straight into the destination rows); chunked/compressed ones
         through HDF5.  With a current ``/index`` no HDF5 object of a sequence is opened at all."""
-        from interprior.reference.io import STATIC_FIELDS, open_reference
+        from interprior.reference.io import STATIC_FIELDS, meta_from_attrs, open_reference, read_attrs
 
         with open_reference(path) as ref:
             ids = list(sequence_ids) if sequence_ids is not None else ref.sequence_ids
-            for sid in ids:
-                ref._group(sid) if sid not in ref else None  # unknown id: InputError naming it
-            metas = [ref.meta(i) for i in ids]
-            embs = {m.embodiment for m in metas}
-            if embodiment is not None:
-                keep = [k for k, m in enumerate(metas) if m.embodiment == embodiment]
-                ids, metas = [ids[k] for k in keep], [metas[k] for k in keep]
-            elif len(embs) > 1:
-                raise InputError(path, "embodiment", f"sequences use several embodiments {sorted(embs)}: pass "
-                                                      "embodiment=... to select one")
-            if not ids:
-                raise InputError(path, "sequences", "no sequence selected")
+            idx = ref._get_index()
             it = ids
             if progress:
                 from rich.progress import track
 
                 it = track(ids, description="load corpus", transient=True)
-            records = [ref._record(sid) for sid in it]  # not cached: a one-pass load
-            byname = [{f[0]: f for f in r[2]} for r in records]
-            keys = fields if fields is not None else _common_fields(byname)
+            # one record per sequence: from /index (no HDF5 object opened), else its attributes + group id, the
+            # datasets then opened by name as they are needed (as few HDF5 calls as the per-object layout allows)
+            records = []
+            for sid in it:
+                rec = idx.record(ref, sid) if idx and sid in idx.row else None
+                if rec is None:
+                    g = ref._group(sid)
+                    attrs = read_attrs(g)
+                    rec = (meta_from_attrs(attrs), int(attrs["num_frames"]), g.id)
+                records.append(rec)
+            metas = [r[0] for r in records]
+            embs = {m.embodiment for m in metas}
+            if embodiment is not None:
+                keep = [k for k, m in enumerate(metas) if m.embodiment == embodiment]
+                ids, metas, records = [ids[k] for k in keep], [metas[k] for k in keep], [records[k] for k in keep]
+            elif len(embs) > 1:
+                raise InputError(path, "embodiment", f"sequences use several embodiments {sorted(embs)}: pass "
+                                                      "embodiment=... to select one")
+            if not ids:
+                raise InputError(path, "sequences", "no sequence selected")
+            fields_of = [_Fields(ref, sid, r) for sid, r in zip(ids, records, strict=True)]
+            keys = fields if fields is not None else _common_fields(fields_of)
             lengths = np.array([r[1] for r in records], dtype=np.int64)
             starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
             total = int(lengths.sum())
             out, static = {}, {}
             for key in keys:
                 if key in STATIC_FIELDS:
-                    static[key] = [_whole(ref, ids[k], byname[k], key) for k in range(len(ids))]
+                    static[key] = [_whole(ref, f, key) for f in fields_of]
                     continue
-                f0 = _field_of(path, ids[0], byname[0], key)
+                f0 = fields_of[0].get(key)
                 out[key] = np.empty((total,) + f0[2][1:], dtype=f0[3])
             reads = []  # (file offset, destination rows) of contiguous datasets
-            for k in range(len(ids)):
+            for k, fk in enumerate(fields_of):
                 a, b = int(starts[k]), int(starts[k] + lengths[k])
                 for key, dest_all in out.items():
-                    _, dsid, shape, dtype, _, _, off = _field_of(path, ids[k], byname[k], key)
+                    _, dsid, shape, dtype, _, _, off = fk.get(key)
                     dest = dest_all[a:b]
                     if shape != dest.shape or dtype != dest.dtype:
                         raise InputError(path, f"sequences/{ids[k]}/{key}", f"shape {shape} {dtype} does "
@@ -177,31 +186,51 @@ class InMemoryCorpus:
         return batch
 
 
-def _common_fields(byname: list[dict]) -> tuple[str, ...]:
+class _Fields:
+    """The datasets of one sequence for loading: from its /index record, or opened by name on first use."""
+
+    def __init__(self, ref, sid: str, record: tuple):
+        self.ref, self.sid = ref, sid
+        if len(record) == 4:  # an index record: every field known up front
+            self.by_key, self.gid = {f[0]: f for f in record[2]}, None
+        else:
+            self.by_key, self.gid = {}, record[2]
+
+    def has(self, key: str) -> bool:
+        return key in self.by_key if self.gid is None else self.gid.__contains__(key.encode("utf-8"))
+
+    def get(self, key: str) -> tuple:
+        f = self.by_key.get(key)
+        if f is None:
+            if self.gid is not None:
+                try:
+                    dsid = h5py.h5d.open(self.gid, key.encode("utf-8"))
+                except (KeyError, ValueError, TypeError):
+                    dsid = None
+                if dsid is not None:
+                    off, shape, dtype = dataset_entry(dsid)
+                    f = self.by_key[key] = self.ref._field(self.sid, key, dsid, shape, dtype, off)
+            if f is None:
+                raise InputError(self.ref.path, f"sequences/{self.sid}/{key}", "missing (pass fields=... to load "
+                                                                              "only fields every sequence has)")
+        return f
+
+
+def _common_fields(fields_of: list[_Fields]) -> tuple[str, ...]:
     """Fields of the first sequence that the others have too (checked on a sample of up to 64 for speed;
     a sequence missing one of them raises while loading)."""
     from interprior.reference.io import SEQUENCE_DTYPES
 
-    sample = byname[:: max(1, len(byname) // 64)]
-    return tuple(k for k in SEQUENCE_DTYPES if all(k in f for f in sample))
+    sample = fields_of[:: max(1, len(fields_of) // 64)]
+    return tuple(k for k in SEQUENCE_DTYPES if all(f.has(k) for f in sample))
 
 
-def _field_of(path, sid: str, fields: dict, key: str) -> tuple:
-    f = fields.get(key)
-    if f is None:
-        raise InputError(path, f"sequences/{sid}/{key}", "missing (pass fields=... to load only fields every "
-                                                          "sequence has)")
-    return f
-
-
-def _whole(ref, sid: str, fields: dict, key: str) -> np.ndarray:
-    if key not in fields:
-        raise InputError(ref.path, f"sequences/{sid}/{key}", "missing")
-    _, dsid, shape, dtype, _, _, off = fields[key]
+def _whole(ref, fields: _Fields, key: str) -> np.ndarray:
+    _, dsid, shape, dtype, _, _, off = fields.get(key)
     arr = np.empty(shape, dtype=dtype)
     if arr.size:
         if off is not None:
-            ref._pread(arr, off, f"sequences/{sid}/{key}")
+            ref._pread(arr, off, f"sequences/{fields.sid}/{key}")
         else:
             dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
     return arr

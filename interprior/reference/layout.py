@@ -7,6 +7,7 @@ editors (:mod:`interprior.reference.edit`) and the validator; ``docs/format.md``
 from __future__ import annotations
 
 import json
+import math
 import re
 import uuid
 
@@ -291,12 +292,12 @@ def write_index(h5: h5py.File, rows: list[tuple]) -> None:
 
 def dataset_entry(dsid) -> tuple:
     """``(offset or INDEX_VIA_HDF5, shape, dtype)`` of an open dataset for the index."""
-    dt = dsid.dtype
+    dt, shape = dsid.dtype, tuple(dsid.shape)
     off = dsid.get_offset() if dt.kind in RAW_KINDS and dt.fields is None and dt.subdtype is None else None
-    nbytes = int(np.prod(dsid.shape, dtype=np.int64)) * dt.itemsize
+    nbytes = math.prod(shape) * dt.itemsize
     if off is None or not nbytes or dsid.get_storage_size() != nbytes:
         off = INDEX_VIA_HDF5
-    return off, tuple(dsid.shape), dt
+    return off, shape, dt
 
 
 def index_rows_from_file(h5: h5py.File) -> list[tuple]:

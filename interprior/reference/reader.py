@@ -9,6 +9,7 @@ hyperslab selection, so only the chunks a window touches are read and decompress
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections import OrderedDict
 from collections.abc import Iterable
@@ -238,7 +239,7 @@ class ReferenceFile:
 
     def _field(self, seq_id: str, key: str, dsid, shape: tuple, dtype: np.dtype, off: int) -> tuple:
         timed = key not in STATIC_FIELDS and len(shape) > 0
-        nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        nbytes = math.prod(shape) * dtype.itemsize
         if off < 0 or off + nbytes > self._size:
             if dsid is None:
                 dsid = h5py.h5d.open(self.h5.id, f"sequences/{seq_id}/{key}".encode())
