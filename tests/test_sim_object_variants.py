@@ -165,3 +165,41 @@ def test_scaled_mesh_object_rebuilds_its_sdf_and_mass():
     assert props["mass"] == pytest.approx(mass, rel=1e-6)
     rot = Rotation.from_quat(props["iquat"][[1, 2, 3, 0]]).as_matrix()
     np.testing.assert_allclose(rot @ np.diag(props["inertia"]) @ rot.T, inertia, rtol=1e-5, atol=1e-9)
+
+
+def test_fused_state_read_uses_each_envs_grid(scene, monkeypatch):
+    """With object variants the env keeps its one-pass numba state read; it equals the torch path, and a reader of
+    stacked grids of different sizes (padded) equals ``query_sdf`` with the same object index."""
+    from interprior.geometry.sdf import query_sdf, stack_grids
+    from interprior.sim._fused_state import FusedStateReader
+    from interprior.sim.env import EnvConfig, HoiVecEnv
+    from interprior.sim.reset import MotionLibrary
+    from tests.test_sim_env import g1_reference
+    from tests.test_sim_fused_state import assert_states_close, fake_fields
+
+    lib = MotionLibrary.from_sequences([g1_reference(scene, 12)], scene, "hinge")
+    env = HoiVecEnv(scene, lib, EnvConfig(num_envs=8, nthread=1, seed=2))
+    assert env._fused_read is not None and env._fused_read.gidx is not None
+    f, _ = fake_fields(env, 8, seed=4)
+    monkeypatch.setattr(env.backend, "fields", lambda: f)
+    assert_states_close(env.read_state(), env.read_state(fused=False))
+    # grids of different sizes in one stack: each env reads only its own samples
+    grids = [BoxObject((0.2, 0.15, 0.1)).sdf_grid(32), BoxObject((0.3, 0.1, 0.2)).sdf_grid(19)]
+    stacked = stack_grids(grids)
+    gidx = np.array([0, 1, 1, 0, 1, 0, 0, 1])
+    m = scene.model
+    read = list(scene.body_ids) + [scene.object_body_id]
+    reader = FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody, m.nsensordata,
+                              scene.contact_adr, stacked, gidx)
+    st = reader(f)
+    from interprior.geometry import rotations as R
+
+    local = R.quat_rotate_inverse(st.obj_quat[:, None], st.body_pos - st.obj_pos[:, None])
+    d, _ = query_sdf(stacked, local, torch.as_tensor(gidx)[:, None].expand(local.shape[:-1]))
+    torch.testing.assert_close(st.body_obj_dist, d, atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="grid_index"):
+        FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody, m.nsensordata, scene.contact_adr,
+                         stacked)
+    with pytest.raises(IndexError, match="grid_index"):
+        FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody, m.nsensordata, scene.contact_adr,
+                         stacked, np.full(8, 2))

@@ -7,7 +7,7 @@ origin up in the object's SDF grid (:func:`interprior.geometry.sdf.query_sdf` th
 :func:`interprior.sim.reset.interaction_from_sdf`).  In eager torch that is ~40 passes over (N, B) tensors;
 :func:`state_kernel` does it in one pass over (env, body), writing straight into the float32 arrays that back the
 returned state.  The torch path stays the reference and the fallback (Warp/GPU backends, no numba, no object,
-stacked grids, ``INTERPRIOR_SIM_FUSED=0``); ``tests/test_sim_fused_state.py`` checks both are equal.
+``INTERPRIOR_SIM_FUSED=0``); ``tests/test_sim_fused_state.py`` checks both are equal.
 
 As in :mod:`interprior.sim._fused_numba`: float32 arithmetic in the torch expression order (float64 inputs are
 rounded to float32 first, as ``.float()`` does), no fastmath, compiled once and cached on disk.  The kernel does
@@ -36,7 +36,8 @@ _NAN = np.float32(np.nan)
 # C-contiguous float32 fields of the returned state.
 _RO = lambda nd: nt.Array(nt.float64, nd, "A", readonly=True)  # noqa: E731
 _SIG = nt.void(_RO(3), _RO(3), _RO(3), _RO(3), _RO(2), nt.int64[::1], nt.int64[::1], nt.int64[::1],
-               nt.float32[:, :, ::1], nt.float32[::1], nt.float32[::1], nt.boolean,
+               nt.float32[:, :, :, ::1], nt.float32[:, ::1], nt.float32[:, ::1], nt.int64[:, ::1], nt.int64[::1],
+               nt.boolean,
                nt.float32[:, :, ::1], nt.float32[:, :, ::1], nt.float32[:, :, ::1], nt.float32[:, :, ::1],
                nt.float32[:, ::1], nt.float32[:, ::1], nt.float32[:, ::1], nt.float32[:, ::1],
                nt.float32[:, :, ::1], nt.float32[:, ::1], nt.float32[:, ::1])
@@ -60,11 +61,12 @@ def _axis(p, org, spc, hi, dm):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
-def _sdf_point(v, org, spc, px, py, pz):  # pragma: no cover - compiled
-    """``query_sdf`` of one object-frame point (m) in grid ``v`` (Nx, Ny, Nz) float32: (distance, vector x, y, z)."""
+def _sdf_point(v, dims, org, spc, px, py, pz):  # pragma: no cover - compiled
+    """``query_sdf`` of one object-frame point (m) in grid ``v`` float32 whose own samples are the first ``dims``
+    (3,) along each axis (a stacked grid is padded to the largest): (distance, vector x, y, z)."""
     if not (px == px and py == py and pz == pz):  # NaN: no cell to read
         return _NAN, _NAN, _NAN, _NAN
-    nx, ny, nz = v.shape
+    nx, ny, nz = dims[0], dims[1], dims[2]
     ox, oy, oz, sx, sy, sz = org[0], org[1], org[2], spc[0], spc[1], spc[2]
     cx_, i, tx = _axis(px, ox, sx, np.float32(nx - 1) * sx + ox, nx)
     cy_, j, ty = _axis(py, oy, sy, np.float32(ny - 1) * sy + oy, ny)
@@ -87,16 +89,17 @@ def _sdf_point(v, org, spc, px, py, pz):  # pragma: no cover - compiled
 
 
 @numba.njit(_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
-def state_kernel(xpos, xquat, cvel, com, sensor, ids, roots, cadr, sdf, org, spc, has_sdf,
+def state_kernel(xpos, xquat, cvel, com, sensor, ids, roots, cadr, sdf, org, spc, dims, gidx, has_sdf,
                  bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc):  # pragma: no cover - compiled
     """One env step's world-frame :class:`HoiState` of N envs from MuJoCo's arrays.
 
     Inputs (float64, any strides): xpos, subtree_com (N, nbody, 3) m; xquat (N, nbody, 4) wxyz; cvel (N, nbody, 6)
     [ang rad/s, lin m/s] at the subtree CoM; sensordata (N, nsensordata).  ``ids`` (B + 1,) the bodies read (the
     embodiment's B, then the object), ``roots`` (B + 1,) their subtree-root bodies (the cvel reference point);
-    ``cadr`` (B,) each body's object-contact sensor address, or (0,) for no sensors (contact 0).  ``sdf`` (Nx, Ny, Nz)
-    float32 m object-frame grid with ``org``, ``spc`` (3,) m (as :class:`interprior.geometry.sdf.SdfGrid`), used
-    when ``has_sdf`` (else nearest vectors and distances are 0).
+    ``cadr`` (B,) each body's object-contact sensor address, or (0,) for no sensors (contact 0).  ``sdf`` (K, Nx, Ny,
+    Nz) float32 m object-frame grids with ``org``, ``spc`` (K, 3) m and ``dims`` (K, 3) (as a stacked
+    :class:`interprior.geometry.sdf.SdfGrid`); env n reads grid ``gidx[n]`` (its object shape), when ``has_sdf``
+    (else nearest vectors and distances are 0).
     Outputs (float32, C order): the :class:`HoiState` fields bp, bl, ba, bv (N, B, 3), bq (N, B, 4), op, ol, oa (N, 3),
     oq (N, 4), bd, bc (N, B).  Body-origin velocity = cvel_lin + ang x (xpos - subtree_com[root]).
     """
@@ -132,7 +135,8 @@ def state_kernel(xpos, xquat, cvel, com, sensor, ids, roots, cadr, sdf, org, spc
             if has_sdf:
                 # into the object frame (rotation by the conjugate), look up, rotate the vector back
                 x, y, z = _rotate(w, -qx, -qy, -qz, bp[n, b, 0] - ox, bp[n, b, 1] - oy, bp[n, b, 2] - oz)
-                d, vx, vy, vz = _sdf_point(sdf, org, spc, x, y, z)
+                g = gidx[n]
+                d, vx, vy, vz = _sdf_point(sdf[g], dims[g], org[g], spc[g], x, y, z)
                 bd[n, b] = d
                 bv[n, b, 0], bv[n, b, 1], bv[n, b, 2] = _rotate(w, qx, qy, qz, vx, vy, vz)
             else:
@@ -153,12 +157,15 @@ class FusedStateReader:
     apply (fields that are not float64 numpy arrays, e.g. the Warp backend's torch tensors: use the torch path).
 
     Built once per env from the scene: ``read_ids`` (B + 1,) body ids (embodiment bodies, then the object),
-    ``root_ids`` (B + 1,) their subtree roots, ``contact_adr`` (B,) sensor addresses or None, ``sdf`` an unbatched
-    :class:`interprior.geometry.sdf.SdfGrid` or None (its float16 values are converted to float32 here, once).
-    Every call returns a state backed by **new** arrays (one allocation), so states kept across steps stay valid.
+    ``root_ids`` (B + 1,) their subtree roots, ``contact_adr`` (B,) sensor addresses or None, ``sdf`` a
+    :class:`interprior.geometry.sdf.SdfGrid` or None (its float16 values are converted to float32 here, once): one
+    grid, or K stacked grids with ``grid_index`` (N,) naming each env's (its object shape; the envs' count is then
+    fixed at N).  Every call returns a state backed by **new** arrays (one allocation), so states kept across steps
+    stay valid.
     """
 
-    def __init__(self, read_ids, root_ids, num_bodies: int, nbody: int, nsensordata: int, contact_adr=None, sdf=None):
+    def __init__(self, read_ids, root_ids, num_bodies: int, nbody: int, nsensordata: int, contact_adr=None, sdf=None,
+                 grid_index=None):
         self.ids = np.ascontiguousarray(read_ids, dtype=np.int64)
         self.roots = np.ascontiguousarray(root_ids, dtype=np.int64)
         self.nb, self.nbody, self.nsensor = int(num_bodies), int(nbody), int(nsensordata)
@@ -178,21 +185,36 @@ class FusedStateReader:
                 raise IndexError(f"contact_adr must lie in [0, {self.nsensor}), "
                                  f"got [{self.cadr.min()}, {self.cadr.max()}]")
         self.has_sdf = sdf is not None
+        self.gidx = None  # (N,) int64 per env, or None: grid 0 for every env
         if sdf is None:
-            self.grid = np.zeros((2, 2, 2), np.float32)  # unread (has_sdf False)
-            self.org, self.spc = np.zeros(3, np.float32), np.ones(3, np.float32)
+            self.grid = np.zeros((1, 2, 2, 2), np.float32)  # unread (has_sdf False)
+            self.org, self.spc = np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32)
+            self.dims = np.full((1, 3), 2, np.int64)
         else:
-            if sdf.batched:
-                raise ValueError("FusedStateReader takes one object's (unbatched) SDF grid")
             as_np = lambda a: a.detach().cpu().numpy() if isinstance(a, torch.Tensor) else np.asarray(a)  # noqa: E731
-            self.grid = np.ascontiguousarray(as_np(sdf.values), dtype=np.float32)
-            self.org = np.ascontiguousarray(as_np(sdf.origin), dtype=np.float32)
-            self.spc = np.ascontiguousarray(as_np(sdf.spacing), dtype=np.float32)
-            if self.grid.ndim != 3 or min(self.grid.shape) < 2 or self.org.shape != (3,) or self.spc.shape != (3,):
-                raise ValueError(f"SDF grid must be (Nx, Ny, Nz) >= 2 per axis with (3,) origin and spacing, got "
-                                 f"{self.grid.shape}, {self.org.shape}, {self.spc.shape}")
-            if tuple(np.asarray(as_np(sdf.dims)).tolist()) != self.grid.shape:
-                raise ValueError(f"SDF grid dims {sdf.dims} do not match its values {self.grid.shape}")
+            lead = 1 if not sdf.batched else None
+            vals, org, spc = as_np(sdf.values), as_np(sdf.origin), as_np(sdf.spacing)
+            if lead:
+                vals, org, spc = vals[None], org[None], spc[None]
+            self.grid = np.ascontiguousarray(vals, dtype=np.float32)
+            self.org = np.ascontiguousarray(org, dtype=np.float32)
+            self.spc = np.ascontiguousarray(spc, dtype=np.float32)
+            self.dims = np.ascontiguousarray(np.asarray(as_np(sdf.dims)).reshape(-1, 3), dtype=np.int64)
+            k = self.grid.shape[0] if self.grid.ndim == 4 else -1
+            if self.grid.ndim != 4 or min(self.grid.shape[1:]) < 2 or self.org.shape != (k, 3) \
+                    or self.spc.shape != (k, 3) or self.dims.shape != (k, 3):
+                raise ValueError(f"SDF grid must be (Nx, Ny, Nz) or (K, Nx, Ny, Nz), >= 2 per axis, with (3,) or "
+                                 f"(K, 3) origin and spacing, got {self.grid.shape}, {self.org.shape}, {self.spc.shape}")
+            if (self.dims < 2).any() or (self.dims > np.array(self.grid.shape[1:])).any():
+                raise ValueError(f"SDF grid dims {self.dims.tolist()} do not fit its values {self.grid.shape}")
+            if lead and tuple(self.dims[0]) != self.grid.shape[1:]:
+                raise ValueError(f"SDF grid dims {sdf.dims} do not match its values {self.grid.shape[1:]}")
+            if sdf.batched:
+                if grid_index is None:
+                    raise ValueError("a stacked SDF grid needs grid_index (N,): each env's grid")
+                self.gidx = np.ascontiguousarray(as_np(grid_index), dtype=np.int64)
+                if self.gidx.ndim != 1 or (self.gidx.size and (self.gidx.min() < 0 or self.gidx.max() >= k)):
+                    raise IndexError(f"grid_index must be (N,) in [0, {k}), got {self.gidx.shape}")
         self._tails = [tuple(self.nb if d == "B" else d for d in shape) for _, shape in _LAYOUT]
         self._sizes = [int(np.prod(t)) for t in self._tails]
 
@@ -206,11 +228,17 @@ class FusedStateReader:
                 raise ValueError(f"backend field {k!r} has shape {a.shape}, expected ({n}, {self.nbody}, {_WIDTH[k]})")
         if arrs[4].shape != (n, self.nsensor):
             raise ValueError(f"backend field 'sensordata' has shape {arrs[4].shape}, expected ({n}, {self.nsensor})")
+        if self.gidx is None:
+            gidx = np.zeros(n, np.int64)
+        elif self.gidx.shape != (n,):
+            raise ValueError(f"grid_index has {self.gidx.shape[0]} envs, the backend fields {n}")
+        else:
+            gidx = self.gidx
         buf = np.empty(n * sum(self._sizes), dtype=np.float32)  # one allocation, carved into C-order fields
         out, o = {}, 0
         for (name, _), tail, size in zip(_LAYOUT, self._tails, self._sizes, strict=True):
             out[name] = buf[o:o + n * size].reshape((n,) + tail)
             o += n * size
-        state_kernel(*arrs, self.ids, self.roots, self.cadr, self.grid, self.org, self.spc, self.has_sdf,
+        state_kernel(*arrs, self.ids, self.roots, self.cadr, self.grid, self.org, self.spc, self.dims, gidx, self.has_sdf,
                      *(out[name] for name, _ in _LAYOUT))
         return HoiState(**{k: torch.from_numpy(v) for k, v in out.items()})

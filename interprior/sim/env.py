@@ -172,15 +172,15 @@ class HoiVecEnv:
         self._fused_read = None  # one-pass numba state read (C backend, object in the scene; read_state's default)
         from interprior.sim.observations import fused_kernels
 
-        if fused_kernels() is not None and scene.object_body_id >= 0 and (scene.sdf is None or not scene.sdf.batched) \
-                and self.variant is None:
+        if fused_kernels() is not None and scene.object_body_id >= 0 and (scene.sdf is None or not scene.sdf.batched):
             try:
                 from interprior.sim._fused_state import FusedStateReader
             except Exception as exc:  # pragma: no cover - e.g. no writable numba cache location
                 warnings.warn(f"fused state read unavailable ({exc}); using the torch path", stacklevel=2)
-            else:
+            else:  # f16 grid(s) -> f32 once; with object variants each env reads its own shape's grid
+                sdf, gidx = (scene.sdf, None) if self.variant is None else (scene.variants.sdf, self.variant)
                 self._fused_read = FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody,
-                                                    m.nsensordata, scene.contact_adr, scene.sdf)  # f16 grid -> f32 once
+                                                    m.nsensordata, scene.contact_adr, sdf, gidx)
         self._kernel = _maybe_compile(observation_and_goals, cfg.compile)
 
     # ------------------------------------------------------------------------------------------- spaces
