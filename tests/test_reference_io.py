@@ -14,7 +14,7 @@ from interprior.errors import FormatVersionError, InputError
 from interprior.procedural import demo_corpus
 from interprior.reference import io
 from interprior.reference import schema as S
-from interprior.reference.layout import INDEX_GROUP
+from interprior.reference.index import INDEX_GROUP
 
 
 def _full_corpus(n: int = 2) -> S.Corpus:
@@ -405,3 +405,24 @@ def test_an_index_made_stale_behind_our_back_is_not_trusted(tmp_path: Path):
     with io.open_reference(path) as ref:
         assert not ref.has_index and "added" in ref.sequence_ids  # the index does not list every sequence
         np.testing.assert_array_equal(ref.read_sequence("added").human.body_pos, new_pos)
+
+
+def test_low_level_attributes_are_stored_as_h5py_stores_them(tmp_path: Path):
+    from interprior.reference.layout import set_new_attrs
+
+    values = {"s": "grüße", "i": 7, "f": 0.1, "f32": np.float32(0.5), "i16": np.int16(-3), "b": True,
+              "arr": np.array([1.0, 2.0]), "none": None}
+    with h5py.File(tmp_path / "a.h5", "w") as h5:
+        fast, slow = h5.create_group("fast"), h5.create_group("slow")
+        set_new_attrs(fast.id, values)
+        for k, v in values.items():
+            if v is not None:
+                slow.attrs[k] = v
+        assert sorted(fast.attrs) == sorted(slow.attrs) == ["arr", "b", "f", "f32", "i", "i16", "s"]
+        for k in fast.attrs:
+            a, b = h5py.h5a.open(fast.id, k.encode()), h5py.h5a.open(slow.id, k.encode())
+            assert a.get_type() == b.get_type() and a.shape == b.shape, k  # same HDF5 type and dataspace
+            np.testing.assert_array_equal(fast.attrs[k], slow.attrs[k])
+        ra, rb = io.read_attrs(fast), io.read_attrs(slow)
+        assert {k: v for k, v in ra.items() if k != "arr"} == {k: v for k, v in rb.items() if k != "arr"} == {
+            "s": "grüße", "i": 7, "f": 0.1, "f32": 0.5, "i16": -3, "b": True}

@@ -18,7 +18,7 @@ import torch.utils.data
 
 from interprior.errors import InputError
 from interprior.reference import schema as S
-from interprior.reference.layout import dataset_entry
+from interprior.reference.index import dataset_entry, read_into
 
 DEFAULT_FIELDS = tuple(f"human/{n}" for n in S.HUMAN_FIELDS) + tuple(f"object/{n}" for n in S.OBJECT_FIELDS)
 
@@ -242,8 +242,6 @@ _MAX_RUN = 1 << 30  # bytes per call (Linux moves at most ~2 GiB per read)
 
 def _read_runs(ref, reads: list[tuple[int, np.ndarray]]) -> None:
     """Read every ``(offset, destination)`` in file order, one ``preadv`` per run of adjacent byte ranges."""
-    from interprior.reference.reader import read_into
-
     reads.sort(key=lambda r: r[0])
     i, n = 0, len(reads)
     while i < n:

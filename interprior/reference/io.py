@@ -29,30 +29,34 @@ from interprior import __version__
 from interprior.atomic import atomic_path
 from interprior.errors import InputError
 from interprior.reference import schema as S
+from interprior.reference.index import (  # noqa: F401
+    INDEX_VIA_HDF5,
+    ConsolidatedIndex,
+    attrs_json,
+    consolidate,
+    dataset_entry,
+    read_into,
+    write_index,
+)
 from interprior.reference.layout import (  # noqa: F401  (re-exported: the public io namespace)
     CHUNK_FRAMES,
     COMPRESSIONS,
     CREATE_KWARGS,
     DEFAULT_COMPRESSION,
     HIDDEN_PREFIX,
-    INDEX_VIA_HDF5,
     LAST_DIM,
     PER_BODY,
     RAW_KINDS,
     SEQUENCE_DTYPES,
     STATIC_FIELDS,
     _set_attrs,
-    attrs_json,
     check_name,
     chunk_frames,
-    consolidate,
     create_contiguous,
     create_group,
-    dataset_entry,
     filter_kwargs,
     read_attrs,
     set_new_attrs,
-    write_index,
     write_time_dataset,
 )
 from interprior.reference.reader import (  # noqa: F401

@@ -8,7 +8,6 @@ hyperslab selection, so only the chunks a window touches are read and decompress
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections import OrderedDict
@@ -21,19 +20,15 @@ import numpy as np
 from interprior import __version__
 from interprior.errors import FormatVersionError, InputError
 from interprior.reference import schema as S
-from interprior.reference.layout import (
+from interprior.reference.index import (
     GROUP_ORDER,
-    HIDDEN_PREFIX,
-    INDEX_ABSENT,
     INDEX_GROUP,
     INDEX_KEY_ATTR,
-    INDEX_VERSION,
-    STATIC_FIELDS,
-    _attr_value,
-    _strings,
+    ConsolidatedIndex,
     dataset_entry,
-    read_attrs,
+    read_into,
 )
+from interprior.reference.layout import HIDDEN_PREFIX, STATIC_FIELDS, _attr_value, _strings, read_attrs
 
 MAX_OPEN_SEQUENCES = 2048
 """Sequences whose dataset ids a :class:`ReferenceFile` keeps open (least recently used are closed)."""
@@ -43,7 +38,7 @@ def open_h5_checked(path: str | Path, mode: str = "r", **h5_kwargs) -> h5py.File
     """Open a reference file, refusing non-reference files and newer format versions with a clear message.
 
     Opening for writing (any ``mode`` but ``"r"``) drops the consolidated ``/index``
-    (:func:`interprior.reference.layout.consolidate` rebuilds it)."""
+    (:func:`interprior.reference.index.consolidate` rebuilds it)."""
     path = Path(path)
     if not path.exists():
         raise InputError(path, None, "file not found")
@@ -104,7 +99,7 @@ class ReferenceFile:
         self._ids: list[str] | None = None
         self._fh = open(self.path, "rb", buffering=0)  # noqa: SIM115  (raw reads by offset; closed in close())
         self._size = os.fstat(self._fh.fileno()).st_size
-        self._index: _Index | None | bool = None  # None: not loaded yet; False: absent or stale
+        self._index: ConsolidatedIndex | None | bool = None  # None: not loaded yet; False: absent or stale
 
     def __enter__(self) -> ReferenceFile:
         return self
@@ -193,7 +188,7 @@ class ReferenceFile:
     # ------------------------------------------------------------------------------------------ records
     def _get_index(self):
         if self._index is None:
-            self._index = _Index.load(self) or False
+            self._index = ConsolidatedIndex.load(self) or False
         return self._index
 
     def _datasets(self, seq_id: str) -> tuple:
@@ -291,109 +286,6 @@ class ReferenceFile:
     def iter_sequences(self, ids: Iterable[str] | None = None):
         for sid in ids if ids is not None else self.sequence_ids:
             yield self.read_sequence(sid)
-
-
-def read_into(fh, buffers: list, offset: int) -> int:
-    """Read consecutive file bytes from ``offset`` straight into ``buffers`` (C-contiguous numpy arrays);
-    returns the number of bytes read, less than their total only at the end of the file.  ``os.preadv`` where
-    available (one system call for all buffers, no intermediate copy), short reads continued."""
-    views = [memoryview(b).cast("B") for b in buffers]
-    total = 0
-    while views:
-        if _HAS_PREADV:
-            n = os.preadv(fh.fileno(), views, offset + total)
-        else:  # pragma: no cover - platforms without preadv
-            fh.seek(offset + total)
-            n = fh.readinto(views[0]) or 0
-        if n <= 0:
-            break
-        total += n
-        while views and n >= views[0].nbytes:
-            n -= views.pop(0).nbytes
-        if views and n:
-            views[0] = views[0][n:]
-    return total
-
-
-_HAS_PREADV = hasattr(os, "preadv")
-
-
-class _Index:
-    """The consolidated ``/index`` of a file (``docs/format.md``), trusted only while current: its ``key``
-    equals the root's ``index_key``, it lists exactly the file's sequences, and a spot check of up to
-    :data:`INDEX_SPOT_CHECKS` sequences agrees with their HDF5 objects."""
-
-    def __init__(self, g: h5py.Group):
-        self.ids = _strings(g["sequence_ids"])
-        self.row = {sid: i for i, sid in enumerate(self.ids)}
-        self.num_frames = g["num_frames"][()]
-        self.attrs_json = g["attrs_json"][()]
-        self.contact_json = g["contact_attrs_json"][()]
-        self.fields = _strings(g["fields"])
-        self.dtypes = [np.dtype(d) for d in _strings(g["dtypes"])]
-        self.offsets = g["offsets"][()]
-        self.shapes = g["shapes"][()]
-        self._metas: dict[str, S.SequenceMeta] = {}
-
-    @classmethod
-    def load(cls, ref: ReferenceFile):
-        h5 = ref.h5
-        key = _attr_value(h5.attrs.get(INDEX_KEY_ATTR, ""))
-        if not key or INDEX_GROUP not in h5:
-            return None
-        g = h5[INDEX_GROUP]
-        if _attr_value(g.attrs.get("key", "")) != key or int(g.attrs.get("index_version", 0)) != INDEX_VERSION:
-            return None
-        try:
-            idx = cls(g)
-        except (KeyError, ValueError, TypeError, OSError):
-            return None
-        if sorted(idx.ids) != sorted(ref.sequence_ids) or idx.offsets.shape != (len(idx.ids), len(idx.fields)):
-            return None
-        n = len(idx.ids)
-        for i in sorted({0, n // 3, (2 * n) // 3, n - 1})[:INDEX_SPOT_CHECKS] if n else []:
-            if not idx._agrees(ref, idx.ids[i]):
-                return None
-        return idx
-
-    def _agrees(self, ref: ReferenceFile, sid: str) -> bool:
-        a, b = self.record(ref, sid), ref._record(sid, use_index=False)
-        if a is None:
-            return True  # this sequence is read from its HDF5 objects anyway
-        fa = [(k, s, d, o) for k, _, s, d, _, _, o in a[2]]
-        fb = [(k, s, d, o) for k, _, s, d, _, _, o in b[2]]
-        return a[0] == b[0] and a[1] == b[1] and fa == fb and a[3] == b[3]
-
-    def meta(self, sid: str) -> S.SequenceMeta | None:
-        m = self._metas.get(sid)
-        if m is None:
-            raw = self.attrs_json[self.row[sid]]
-            raw = raw.decode("utf-8") if isinstance(raw, bytes) else raw
-            if not raw:
-                return None
-            m = self._metas[sid] = meta_from_attrs(json.loads(raw))
-        return m
-
-    def record(self, ref: ReferenceFile, sid: str) -> tuple | None:
-        """The same record as :meth:`ReferenceFile._record` builds from HDF5, or None (then read from HDF5)."""
-        i = self.row[sid]
-        meta = self.meta(sid)
-        raw = self.contact_json[i]
-        raw = raw.decode("utf-8") if isinstance(raw, bytes) else raw
-        if meta is None or not raw:
-            return None
-        offs, shapes = self.offsets[i], self.shapes[i]
-        dsets = []
-        for j in np.flatnonzero(offs != INDEX_ABSENT).tolist():
-            shape = tuple(int(x) for x in shapes[j] if x >= 0)
-            off = int(offs[j])
-            key = self.fields[j]
-            dsets.append(ref._field(sid, key, None, shape, self.dtypes[j], off))
-        return meta, int(self.num_frames[i]), dsets, json.loads(raw)
-
-
-INDEX_SPOT_CHECKS = 4
-"""Sequences whose index entries are compared with their HDF5 objects when a file is opened."""
 
 
 def open_reference(path: str | Path) -> ReferenceFile:
