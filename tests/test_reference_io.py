@@ -190,7 +190,7 @@ def test_update_sequence_group_in_place(tmp_path: Path):
         assert s.contact.object.dtype == np.int8 and s.contact.attrs == {"threshold_m": 0.03}
         np.testing.assert_array_equal(s.contact.body, body)
         assert ref.h5[f"sequences/{sid}/contact/body"].chunks is None  # uncompressed: contiguous
-        assert not ref.has_index  # the in-place update dropped the consolidated index
+        assert ref.has_index  # opening for writing dropped the consolidated index; the update rebuilt it
         assert ref.read_sequence(list(c.sequences)[0]).contact is None
     # replace, keeping the datasets not given
     io.update_sequence_group(path, sid, "contact", {"signed_distance": np.full((T, 52), 0.5)}, keep_existing=True)
@@ -360,10 +360,15 @@ def test_writing_drops_the_index_and_consolidate_rebuilds_it(tmp_path: Path):
     path = io.write_corpus(tmp_path / "c.h5", c)
     sid = sorted(c.sequences)[0]
     T = c.sequences[sid].num_frames
-    io.update_sequence_group(path, sid, "contact", {"body": np.ones((T, 52)), "object": np.ones(T)}, {"k": 1})
+    io.open_h5_checked(path, "r+").close()  # any other writer: the index is dropped
     with io.open_reference(path) as ref:
         assert not ref.has_index and INDEX_GROUP not in ref.h5
+        _assert_same_sequence(c.sequences[sid], ref.read_sequence(sid))
+    io.update_sequence_group(path, sid, "contact", {"body": np.ones((T, 52)), "object": np.ones(T)}, {"k": 1})
+    with io.open_reference(path) as ref:
+        assert ref.has_index  # our in-place update rebuilds it
         np.testing.assert_array_equal(ref.read_sequence(sid).contact.body, np.ones((T, 52)))
+    io.open_h5_checked(path, "r+").close()
     io.consolidate_file(path)
     with io.open_reference(path) as ref:
         assert ref.has_index
@@ -375,9 +380,10 @@ def test_writing_drops_the_index_and_consolidate_rebuilds_it(tmp_path: Path):
               for k, i in enumerate(sorted(c.sequences))]
     merged = io.merge_references(shards, tmp_path / "m.h5")
     with io.open_reference(merged) as ref:
-        assert not ref.has_index  # merges copy sequence groups; the per-object path reads them
+        assert ref.has_index  # the merge consolidates its output
         for i in sorted(c.sequences):
             _assert_same_sequence(c.sequences[i], ref.read_sequence(i))
+    io.open_h5_checked(merged, "r+").close()
     io.consolidate_file(merged)
     with io.open_reference(merged) as ref:
         assert ref.has_index
@@ -426,3 +432,4 @@ def test_low_level_attributes_are_stored_as_h5py_stores_them(tmp_path: Path):
         ra, rb = io.read_attrs(fast), io.read_attrs(slow)
         assert {k: v for k, v in ra.items() if k != "arr"} == {k: v for k, v in rb.items() if k != "arr"} == {
             "s": "grüße", "i": 7, "f": 0.1, "f32": 0.5, "i16": -3, "b": True}
+

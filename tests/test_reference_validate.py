@@ -198,3 +198,29 @@ def test_cli_info_table(tmp_path: Path):
     assert table.exit_code == 0 and "procedural" in table.output and "total" in table.output
     missing = CliRunner().invoke(app, ["info", str(tmp_path / "nope.h5")])
     assert missing.exit_code == 2
+
+
+def test_index_disagreeing_with_a_sequence_is_an_error(tmp_path: Path):
+    """Readers spot-check the consolidated /index; the validator checks every sequence against it."""
+    c = demo_corpus(6)
+    path = io.write_corpus(tmp_path / "c.h5", c)
+    assert not [i for i in validate_file(path).file_issues if i.check == "index"]
+    with io.open_reference(path) as ref:
+        ids = ref.sequence_ids
+    sid = ids[1]  # not among the spot-checked sequences (first, thirds, last)
+    with h5py.File(path, "r+") as h5:  # plain h5py keeps the root's index_key
+        g = h5[f"sequences/{sid}/human"]
+        data = g["body_pos"][()]
+        del g["body_pos"]
+        g.create_dataset("filler", data=np.zeros(1000))
+        g.create_dataset("body_pos", data=data + 1.0)
+    with io.open_reference(path) as ref:
+        assert ref.has_index  # the readers' spot check does not see it ...
+    issues = [i for i in validate_file(path).file_issues if i.check == "index"]
+    assert len(issues) == 1 and issues[0].level == "error" and sid in issues[0].message  # ... the validator does
+    io.consolidate_file(path)
+    assert not [i for i in validate_file(path).file_issues if i.check == "index"]
+    with h5py.File(path, "r+") as h5:
+        h5.attrs["index_key"] = "something else"  # stale: not used
+    issues = [i for i in validate_file(path).file_issues if i.check == "index"]
+    assert len(issues) == 1 and issues[0].level == "warning"

@@ -28,6 +28,7 @@ import numpy as np
 
 from interprior.atomic import atomic_path
 from interprior.errors import InputError
+from interprior.reference.index import consolidate
 
 TMP_PREFIX = "__tmp__"
 OLD_PREFIX = "__old__"
@@ -124,6 +125,7 @@ def _update(work: Path, shown: Path, group, arrays_by_seq, attrs_by_seq, keep_ex
             if OLD_PREFIX + group in g:
                 del g[OLD_PREFIX + group]
             h5.flush()
+        consolidate(h5)  # opening for writing dropped /index: rebuild it so loads stay on the offset path
     finally:
         h5.close()
 
@@ -180,6 +182,7 @@ def merge_references(paths: Sequence[str | Path], out: str | Path, progress: boo
                         recover(dst["sequences"][name])
                 finally:
                     src.close()
+            consolidate(dst)  # the consolidated /index of the merged file (docs/format.md)
     return out
 
 

@@ -155,7 +155,29 @@ def validate_file(path: str | Path, strict: bool = False, config: ValidationConf
             it = track(ids, description="validate", transient=True)
         for sid in it:
             report.sequences.append(validate_sequence_group(seqs[sid], sid, fps, bodies, objects, cfg))
+        has_index = "index" in h5
+    if has_index:
+        _check_index(path, report)
     return report
+
+
+def _check_index(path, report: ValidationReport) -> None:
+    """The consolidated ``/index`` (docs/format.md) must agree with every sequence's HDF5 objects.  Readers only
+    spot-check it, so a tool that replaced datasets behind interprior's back is caught here."""
+    from interprior.reference.io import open_reference
+
+    with open_reference(path) as ref:
+        idx = ref._get_index()
+        if not idx:
+            report.file_issues.append(Issue("warning", "index", "index", "the consolidated index is stale and not "
+                                            "used (reads take the slower per-object path); rebuild it with "
+                                            "interprior.reference.io.consolidate_file"))
+            return
+        bad = [sid for sid in ref.sequence_ids if not idx._agrees(ref, sid)]
+    if bad:
+        report.file_issues.append(Issue("error", "index", "index", f"index entries of {len(bad)} sequences disagree "
+                                        f"with their HDF5 objects (e.g. {bad[:3]}); rebuild it with "
+                                        "interprior.reference.io.consolidate_file"))
 
 
 def _check_embodiments(h5, err) -> dict[str, list[str]]:
