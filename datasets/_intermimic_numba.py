@@ -67,20 +67,33 @@ def _unit_wxyz(a, t, c, out, i):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
-def _wxyz_and_norm(a, t, c, out, div, i):  # pragma: no cover - compiled
-    """:func:`_unit_wxyz` without the division: the float64 wxyz components into ``out[i]`` and their divisor
-    (norm, or 1 for norms <= 1e-8) into ``div[i, 0:4]``, so one vectorised ``np.divide(out, div)`` (the same
-    correctly rounded quotients) finishes ~8k quaternions per file at SIMD speed.  Returns ``|norm - 1|``."""
+def _wxyz_and_norm(a, t, c, out, o, div, b):  # pragma: no cover - compiled
+    """:func:`_unit_wxyz` without the division: the float64 wxyz components into ``out[o:o + 4]`` (1-D) and their
+    divisor (norm, or 1 for norms <= 1e-8) into ``div[b:b + 4]``.  Returns ``|norm - 1|``."""
     x, y, z, w = np.float64(a[t, c]), np.float64(a[t, c + 1]), np.float64(a[t, c + 2]), np.float64(a[t, c + 3])
     n = math.sqrt(w * w + x * x + y * y + z * z)
     d = n if n > 1e-8 else 1.0
-    out[i, 0] = w
-    out[i, 1] = x
-    out[i, 2] = y
-    out[i, 3] = z
+    out[o] = w
+    out[o + 1] = x
+    out[o + 2] = y
+    out[o + 3] = z
     for k in range(4):
-        div[i, k] = d
+        div[b + k] = d
     return abs(n - 1.0)
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="never")
+def _divide(x, d):  # pragma: no cover - compiled
+    """``x /= d`` for two 1-D float64 arrays of one length: a function of its own, so LLVM vectorises it (inlined
+    into the split pass the divisions stayed scalar, 60 % of that pass); the same correctly rounded quotients."""
+    x /= d
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="never")
+def _copy(dst, src):  # pragma: no cover - compiled
+    """``dst[:] = src`` (1-D, one length; converting to dst's dtype), vectorised for the same reason."""
+    for j in range(dst.shape[0]):
+        dst[j] = src[j]
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
@@ -117,15 +130,17 @@ def finger_stats(body_pos, fingers, wrists, parents):  # pragma: no cover - comp
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def split_kernel(a, skip, fingers, wrists, parents, body_pos, body_quat, root_quat, obj_pos, obj_quat, dof_exp,
-                 contact_h, contact_o, stats, body_div):  # pragma: no cover - compiled
+                 contact_h, contact_o, stats):  # pragma: no cover - compiled
     """Rows ``skip:`` of ``a`` (T, 591) float32 -> the named blocks (row ``t - skip``), plus the checks.
 
-    Outputs: ``body_pos`` (n, 52, 3) float32 m (as stored), ``body_quat`` (n, 52, 4) float64 wxyz still to be
-    divided by ``body_div`` (n, 52, 4) (see :func:`split`), ``root_quat`` (n, 4), ``obj_quat`` (n, 4) float64 unit wxyz, ``obj_pos`` (n, 3) float64 m, ``dof_exp`` (n, 51, 3) float64 exp-maps,
-    ``contact_h`` (n, 52) / ``contact_o`` (n,) int8; ``stats`` (NUM_STATS,) float64 as the ``STAT_*`` slots.
+    Outputs (C-contiguous): ``body_pos`` (n, 52, 3) float32 m (as stored), ``body_quat`` (n, 52, 4),
+    ``root_quat`` (n, 4), ``obj_quat`` (n, 4) float64 unit wxyz, ``obj_pos`` (n, 3) float64 m, ``dof_exp``
+    (n, 51, 3) float64 exp-maps, ``contact_h`` (n, 52) / ``contact_o`` (n,) int8; ``stats`` (NUM_STATS,) float64 as the ``STAT_*`` slots.
     ``fingers``/``wrists``/``parents`` (F,): body indices of the finger bodies, their wrists and their parents.
     """
     n = a.shape[0] - skip
+    bq, bp, dx = body_quat.reshape(-1), body_pos.reshape(-1), dof_exp.reshape(-1)  # flat views
+    div = np.empty(208)  # the 52 quaternions' divisors of one frame, 4 each
     inner_zero, pad_a, pad_b, bad_h, bad_o = -1, False, False, False, False
     err_root, err_obj, err_body, mismatch = 0.0, 0.0, 0.0, 0.0
     for i in range(n):
@@ -137,16 +152,14 @@ def split_kernel(a, skip, fingers, wrists, parents, body_pos, body_quat, root_qu
             pad_b |= a[t, j] != 0.0
         err_root = max(err_root, _unit_wxyz(a, t, 3, root_quat, i))
         err_obj = max(err_obj, _unit_wxyz(a, t, 321, obj_quat, i))
-        bq, bd = body_quat[i], body_div[i]
         for b in range(52):
-            err_body = max(err_body, _wxyz_and_norm(a, t, 383 + 4 * b, bq, bd, b))
-        for j in range(156):
-            body_pos[i, j // 3, j % 3] = a[t, 162 + j]
+            err_body = max(err_body, _wxyz_and_norm(a, t, 383 + 4 * b, bq, 208 * i + 4 * b, div, 4 * b))
+        _divide(bq[208 * i:208 * i + 208], div)
+        _copy(bp[156 * i:156 * i + 156], a[t, 162:318])
         for k in range(3):
             obj_pos[i, k] = a[t, 318 + k]
             mismatch = max(mismatch, abs(np.float64(a[t, k]) - np.float64(a[t, 162 + k])))
-        for j in range(153):
-            dof_exp[i, j // 3, j % 3] = a[t, 9 + j]
+        _copy(dx[153 * i:153 * i + 153], a[t, 9:162])
         c = a[t, 330]
         bad_o |= c != 0.0 and c != 1.0
         contact_o[i] = np.int8(c)
@@ -172,7 +185,5 @@ def split(a: np.ndarray, skip: int, fingers: np.ndarray, wrists: np.ndarray, par
     out = (np.empty((n, 52, 3), np.float32), np.empty((n, 52, 4)), np.empty((n, 4)), np.empty((n, 3)),
            np.empty((n, 4)), np.empty((n, 51, 3)), np.empty((n, 52), np.int8), np.empty(n, np.int8),
            np.empty(NUM_STATS))  # fmt: skip
-    div = np.empty((n, 52, 4))
-    split_kernel(a, int(skip), fingers, wrists, parents, *out, div)
-    np.divide(out[1], div, out=out[1])  # the body quaternions' normalisation, SIMD (scalar divisions were 60 %)
+    split_kernel(a, int(skip), fingers, wrists, parents, *out)
     return out
