@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +42,6 @@ from .common import (
     load_mesh,
     object_id,
     register,
-    sha256_file,
 )
 from .intermimic_fingers import (  # noqa: F401 - re-exported: the finger-defect API lives beside the converter
     _FINGER_BODIES,
@@ -89,12 +89,13 @@ class Tensor591:
     contact_human: np.ndarray  # (T, 52) {-1, 0, 1}
 
 
-def load_tensor(path: str | Path) -> np.ndarray:
-    """The (T, 591) float32 array of a ``.pt`` file via the restricted loader; bad files -> InputError."""
+def load_tensor(path: str | Path, data: bytes | None = None) -> np.ndarray:
+    """The (T, 591) float32 array of a ``.pt`` file via the restricted loader; bad files -> InputError.
+    ``data``: the file's bytes, when already read."""
     from interprior.safe_load import load_torch
 
     try:
-        obj = load_torch(path)
+        obj = load_torch(path, data=data)
     except InputError:
         raise
     except Exception as exc:  # noqa: BLE001 - torch raises OSError/RuntimeError/pickle errors on bad archives
@@ -382,11 +383,15 @@ def _pt_files(top: str) -> list[tuple[str, int]]:
 
 def convert(item: SourceItem, options: ConvertOptions) -> Converted:
     path = Path(item.path)
-    arr = load_tensor(path)
+    try:
+        raw = path.read_bytes()  # read once: loaded and hashed from memory (~80 us per 150-frame file saved)
+    except OSError as exc:
+        raise InputError(path, None, f"cannot read the file: {exc}") from exc
+    arr = load_tensor(path, raw)
     mesh = _find_mesh(path, _object_name(path.stem), options, item.info.get("root"))
     variant = path.parent.name
     return convert_tensor(arr, path, options, mesh, sequence_id=f"intermimic:{variant}:{path.stem}",
-                          variant=variant, source_sha256=sha256_file(path))
+                          variant=variant, source_sha256=hashlib.sha256(raw).hexdigest())
 
 
 register(Converter("intermimic", discover, convert, help="InterMimic reference tensors (*.pt, T x 591)"))

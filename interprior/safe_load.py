@@ -180,15 +180,20 @@ def load_pickle(path: str | Path, encoding: str = "latin1") -> Any:
     return _convert(obj)
 
 
-def load_torch(path: str | Path, map_location: str = "cpu") -> Any:
-    """``torch.load(path, weights_only=True)``: tensors, numpy-free plain containers; code is never run."""
+def load_torch(path: str | Path, map_location: str = "cpu", data: bytes | None = None) -> Any:
+    """``torch.load(path, weights_only=True)``: tensors, numpy-free plain containers; code is never run.
+
+    ``data``: the file's bytes when the caller has read them already (e.g. to hash them); ``path`` then only
+    names the file in errors."""
+    import io
+
     import torch
 
     path = Path(path)
-    if not path.is_file():
+    if data is None and not path.is_file():
         raise InputError(path, None, "file not found")
     try:
-        return torch.load(path, map_location=map_location, weights_only=True)
+        return torch.load(path if data is None else io.BytesIO(data), map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:
         raise UnsafePickleError(path, None, f"refused by torch.load(weights_only=True): {exc}") from exc
     except (RuntimeError, EOFError) as exc:

@@ -34,6 +34,9 @@ def test_round_trip_to_1e6(parts):
     raw = im.load_tensor(fixture_path(*parts)).astype(np.float64)
     conv = _convert(parts)
     seq = conv.sequences[0]
+    import hashlib
+
+    assert seq.meta.source_sha256 == hashlib.sha256(fixture_path(*parts).read_bytes()).hexdigest()
     skip = 1 if parts is RET else 0
     raw = raw[skip:]
     back = im.to_tensor(seq).astype(np.float64)
