@@ -3,7 +3,7 @@
 
 The same recursion as :func:`interprior.retarget.kinematics.forward` (root ``R_ref exp(rotvec)``, then per body
 ``p = p_parent + R_parent pos_b``, ``R = R_parent rot_b``, hinge axis/anchor in world, ``R <- R exp(q a)``), one
-pass per frame in float64 with every body in registers instead of ~30 sequential batched torch ops per call.
+pass per frame in the inputs' float dtype with every body in registers instead of ~30 sequential batched torch ops per call.
 :mod:`interprior.body_models._fk_numba` is the human (ball-joint, axis-angle, quaternion) kernel; a robot body has
 a fixed frame rotation *and* a hinge, so it does not map onto that kernel without a per-frame rotation log.  The
 root rotation vector goes through the shared exp map :func:`interprior.geometry._rotations_numba._exp_quat`.

@@ -183,11 +183,16 @@ def _np(a, dtype) -> np.ndarray:
 def forward(tree: KinematicTree, x: torch.Tensor, root_ref: torch.Tensor, compiled: bool = False) -> FkResult:
     """Forward kinematics of ``x (N, 6+D)`` (see module docstring) with reference root rotations
     ``root_ref (N,3,3)``.  Loops over the B bodies (tree depth), vectorised over the N frames; ``compiled``: the
-    numba kernel (:mod:`interprior.retarget._kin_numba`, one pass per frame in float64, outputs in ``x``'s dtype;
+    numba kernel (:mod:`interprior.retarget._kin_numba`, one pass per frame in ``x``'s dtype, as the torch loop;
     the torch loop when numba is unavailable)."""
     kern = compiled_kernels() if compiled and not x.requires_grad else None
     n, nb, nd = x.shape[0], len(tree.body_names), tree.num_dofs
     if kern is not None:
+        # the kernel does not bounds-check: full-size root_ref, parents before children (tree_from_model's order)
+        if tuple(root_ref.shape) != (n, 3, 3):
+            root_ref = torch.broadcast_to(root_ref, (n, 3, 3))
+        if not bool(np.all(np.asarray(tree.parent)[1:] < np.arange(1, nb))):
+            raise ValueError("compiled FK needs every body's parent listed before it (tree_from_model's order)")
         dt = np.float32 if x.dtype == torch.float32 else np.float64
         out = [torch.empty(s, dtype=x.dtype) for s in ((n, nb, 3), (n, nb, 3, 3), (n, nd, 3), (n, nd, 3), (n, 3, 3))]
         kern.forward_kernel(_np(x, dt), _np(root_ref, dt), tree.parent, _np(tree.pos, dt), _np(tree.rot, dt),

@@ -126,7 +126,11 @@ class NormalEquations:
         """Rows ``w (p - target)`` per world axis of points ``pw (T,K,3)`` m on ``body (K,)``; ``target (T,K,3)`` m,
         ``w`` weights broadcastable to ``(T,K,3)`` (zero: inactive)."""
         w = torch.broadcast_to(w.to(self.dtype), pw.shape)
-        if self.kern is not None:
+        if self.kern is not None:  # the kernel does not bounds-check: full-size targets, bodies in range
+            target = torch.broadcast_to(target, pw.shape)
+            nb = len(self.tree.body_names)
+            if body.shape != pw.shape[1:2] or (len(body) and (int(body.min()) < 0 or int(body.max()) >= nb)):
+                raise IndexError(f"body must be ({pw.shape[1]},) indices in [0, {nb})")
             dt = self._npdt
             self.cost += self.kern.points_kernel(_np(pw, dt), _np(body, np.int64), _np(target, dt), _np(w, dt),
                                                  *self._kin, self._Hn, self._gn)  # fmt: skip
@@ -144,6 +148,7 @@ class NormalEquations:
         if len(t) == 0:
             return
         if self.kern is not None:
+            self._check_rows(t, body, pw, nrm, res, body_b, pw_b)
             dt = self._npdt
             ba, pa, bb, pb = self._pair(body, pw, body_b, pw_b)
             wv = np.full(len(t), w, dt)
@@ -152,6 +157,18 @@ class NormalEquations:
             return
         J = self.jacobian_rows(t, body, pw, nrm, body_b, pw_b)
         self.add_rows(t, w * res, w * J)
+
+    def _check_rows(self, t, body, pw, nrm, res, body_b, pw_b) -> None:
+        """The compiled row kernels do not bounds-check: equal row counts, frames and bodies in range."""
+        m = len(t)
+        if any(a is not None and len(a) != m for a in (body, pw, nrm, res, body_b, pw_b)):
+            raise ValueError(f"rows: t, body, pw, nrm, res (and body_b, pw_b) need {m} rows each")
+        nt, nb = self.H.shape[0], len(self.tree.body_names)
+        if int(t.min()) < 0 or int(t.max()) >= nt:
+            raise IndexError(f"row frames must lie in [0, {nt})")
+        for b in (body, body_b):
+            if b is not None and (int(b.min()) < 0 or int(b.max()) >= nb):
+                raise IndexError(f"row bodies must lie in [0, {nb})")
 
     def jacobian_rows(self, t, body, pw, nrm, body_b=None, pw_b=None) -> torch.Tensor:
         """``(M, n)`` the torch rows of :meth:`directional` (unweighted)."""
@@ -168,6 +185,7 @@ class NormalEquations:
         if len(t) == 0:
             return d.new_zeros(0)
         if self.kern is not None:
+            self._check_rows(t, body, pw, nrm, d[t] if len(t) else None, body_b, pw_b)
             dt = self._npdt
             ba, pa, bb, pb = self._pair(body, pw, body_b, pw_b)
             out = np.empty(len(t), dt)

@@ -328,7 +328,9 @@ def _solve(tree: K.KinematicTree, prob: Problem, cfg: SolverConfig) -> tuple[tor
         xd = x.to(torch.float64)
         mv_it, vel_g, vel_cost = _dof_speed_rows(xd, mv, cfg)
         sg = _smooth_grad(xd, mv_t if mv_it is mv else torch.from_numpy(mv_it), ma_t) + vel_g
-        log.append(ne.cost + vel_cost + float((xd * sg).sum()))
+        # logged cost: the smoothness term with its own weights plus the joint-speed rows' cost (sg holds both)
+        smooth = sg if mv_it is mv else _smooth_grad(xd, mv_t, ma_t)
+        log.append(ne.cost + vel_cost + float((xd * smooth).sum()))
         ne.finish()
         H = ne.H
         H.diagonal(dim1=1, dim2=2).add_(cfg.damping)
