@@ -433,3 +433,26 @@ def test_low_level_attributes_are_stored_as_h5py_stores_them(tmp_path: Path):
         assert {k: v for k, v in ra.items() if k != "arr"} == {k: v for k, v in rb.items() if k != "arr"} == {
             "s": "grüße", "i": 7, "f": 0.1, "f32": 0.5, "i16": -3, "b": True}
 
+
+
+def test_a_dataset_shorter_than_the_window_is_an_error_not_other_bytes(tmp_path: Path):
+    c = demo_corpus(1)
+    path = io.write_corpus(tmp_path / "c.h5", c)
+    sid = next(iter(c.sequences))
+    io.update_sequence_group(path, sid, "contact", {"extra": np.ones((5, 3), np.float32)})
+    with io.open_reference(path) as ref:
+        assert ref.has_index
+        np.testing.assert_array_equal(ref.read_arrays(sid, 0, 5)["contact/extra"], np.ones((5, 3)))
+        with pytest.raises(InputError, match="contact/extra"):
+            ref.read_arrays(sid, 0, 6)
+
+
+def test_a_one_sequence_shard_is_not_padded_by_the_large_metadata_block(tmp_path: Path):
+    c = demo_corpus(1)
+    big = demo_corpus(9)
+    one = io.write_corpus(tmp_path / "one.h5", c)
+    many = io.write_corpus(tmp_path / "many.h5", big)
+    per_seq = many.stat().st_size / 9
+    assert one.stat().st_size < per_seq + 300_000  # no 1 MiB metadata block in a shard
+    with io.open_reference(one) as ref:
+        _assert_same_sequence(next(iter(c.sequences.values())), ref.read_sequence(ref.sequence_ids[0]))

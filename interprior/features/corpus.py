@@ -215,7 +215,9 @@ def compute_corpus_features(
 
     def write(seq, track) -> None:
         arrays, attrs = _arrays(seq, track, digest)
-        update_sequence_group(path, seq.sequence_id, "contact", arrays, attrs, keep_existing=True)
+        # one index rebuild at the end, not one per sequence (each is a pass over the whole file)
+        update_sequence_group(path, seq.sequence_id, "contact", arrays, attrs, keep_existing=True,
+                              consolidate_index=False)
         report.done.append(seq.sequence_id)
         report.frames += seq.num_frames
 
@@ -267,6 +269,10 @@ def compute_corpus_features(
                         bar(seq.sequence_id)
     finally:
         bar(None)
+        if report.done:  # the consolidated /index the per-sequence updates dropped
+            from interprior.reference.io import consolidate_file
+
+            consolidate_file(path)
         report.seconds = time.perf_counter() - t0
         atomic_write_text(path.with_name(path.name + ".features-report.json"), json.dumps(report.to_dict(), indent=1))
     return report

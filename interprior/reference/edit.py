@@ -55,34 +55,38 @@ def recover(seq_group: h5py.Group) -> list[str]:
 
 def update_sequence_group(path: str | Path, seq_id: str, group: str, arrays: Mapping[str, np.ndarray],
                           attrs: Mapping | None = None, *, keep_existing: bool = False,
-                          copy_on_write: bool = False) -> None:
+                          copy_on_write: bool = False, consolidate_index: bool = True) -> None:
     """Add or replace ``/sequences/<seq_id>/<group>`` in place, crash-safely (see module docstring).
 
     ``arrays`` maps dataset names to arrays; those whose first axis is ``num_frames`` are chunked along time.
     Known fields get their canonical dtype (e.g. ``contact/body`` int8).  ``attrs`` become the group's
     attributes.  ``keep_existing=True`` keeps datasets of the old group that ``arrays`` does not replace.
+    ``consolidate_index``: rebuild the file's consolidated ``/index`` at the end (a pass over every sequence's
+    objects: a loop of single-sequence updates should pass False and call
+    :func:`interprior.reference.io.consolidate_file` once, or use :func:`update_sequences`).
     """
     update_sequences(path, group, {seq_id: arrays}, {seq_id: dict(attrs or {})}, keep_existing=keep_existing,
-                     copy_on_write=copy_on_write)
+                     copy_on_write=copy_on_write, consolidate_index=consolidate_index)
 
 
 def update_sequences(path: str | Path, group: str, arrays_by_seq: Mapping[str, Mapping[str, np.ndarray]],
                      attrs_by_seq: Mapping[str, Mapping] | None = None, *, keep_existing: bool = False,
-                     copy_on_write: bool = False, progress: bool = False) -> None:
+                     copy_on_write: bool = False, progress: bool = False, consolidate_index: bool = True) -> None:
     """:func:`update_sequence_group` for many sequences with one open of the file (one copy if
-    ``copy_on_write``)."""
+    ``copy_on_write``) and one rebuild of the consolidated index."""
     path = Path(path)
     if not group or "/" in group or group.startswith("__"):
         raise InputError(path, group, "group must be a single name such as 'contact'")
     if copy_on_write:
         with atomic_path(path, suffix=".h5.tmp") as tmp:
             shutil.copyfile(path, tmp)
-            _update(tmp, path, group, arrays_by_seq, attrs_by_seq or {}, keep_existing, progress)
+            _update(tmp, path, group, arrays_by_seq, attrs_by_seq or {}, keep_existing, progress, consolidate_index)
     else:
-        _update(path, path, group, arrays_by_seq, attrs_by_seq or {}, keep_existing, progress)
+        _update(path, path, group, arrays_by_seq, attrs_by_seq or {}, keep_existing, progress, consolidate_index)
 
 
-def _update(work: Path, shown: Path, group, arrays_by_seq, attrs_by_seq, keep_existing, progress) -> None:
+def _update(work: Path, shown: Path, group, arrays_by_seq, attrs_by_seq, keep_existing, progress,
+            consolidate_index: bool = True) -> None:
     from interprior.reference.io import SEQUENCE_DTYPES, STATIC_FIELDS, open_h5_checked, write_time_dataset
 
     h5 = open_h5_checked(work, "r+")
@@ -125,7 +129,8 @@ def _update(work: Path, shown: Path, group, arrays_by_seq, attrs_by_seq, keep_ex
             if OLD_PREFIX + group in g:
                 del g[OLD_PREFIX + group]
             h5.flush()
-        consolidate(h5)  # opening for writing dropped /index: rebuild it so loads stay on the offset path
+        if consolidate_index:  # opening for writing dropped /index: rebuild it so loads stay on the offset path
+            consolidate(h5)
     finally:
         h5.close()
 

@@ -48,6 +48,7 @@ from interprior.reference.layout import (  # noqa: F401  (re-exported: the publi
     PER_BODY,
     RAW_KINDS,
     SEQUENCE_DTYPES,
+    SMALL_FILE_SEQUENCES,
     STATIC_FIELDS,
     _set_attrs,
     check_name,
@@ -83,8 +84,9 @@ class ReferenceWriter:
     """
 
     def __init__(self, path: str | Path, fps: float = S.DEFAULT_FPS, compression: str = DEFAULT_COMPRESSION,
-                 attrs: dict | None = None):
+                 attrs: dict | None = None, small: bool = False):
         self.path = Path(path)
+        self.small = bool(small)  # a few sequences (e.g. a corpus job's shard): HDF5's default metadata blocks
         self.fps = float(fps)
         self.compression = compression
         filter_kwargs(compression)  # fail early on a bad name
@@ -98,7 +100,7 @@ class ReferenceWriter:
     def __enter__(self) -> ReferenceWriter:
         self._ctx = atomic_path(self.path, suffix=".h5.tmp")
         tmp = self._ctx.__enter__()
-        self._h5 = h5py.File(tmp, "w", **CREATE_KWARGS)
+        self._h5 = h5py.File(tmp, "w", **({} if self.small else CREATE_KWARGS))
         write_root_attrs(self._h5, self.fps, self.compression, self.attrs)
         for g in ("embodiments", "objects", "sequences"):
             self._h5.create_group(g)
@@ -266,7 +268,8 @@ def write_corpus(path: str | Path, corpus: S.Corpus, compression: str = DEFAULT_
     """Write a whole in-memory :class:`~interprior.reference.schema.Corpus` atomically; returns the path."""
     fps = float(corpus.attrs.get("fps", S.DEFAULT_FPS))
     extra = {k: v for k, v in corpus.attrs.items() if k not in _ROOT_OWN}
-    with ReferenceWriter(path, fps=fps, compression=compression, attrs=extra) as w:
+    small = len(corpus.sequences) < SMALL_FILE_SEQUENCES
+    with ReferenceWriter(path, fps=fps, compression=compression, attrs=extra, small=small) as w:
         for emb in corpus.embodiments.values():
             w.add_embodiment(emb)
         for mesh in corpus.objects.values():

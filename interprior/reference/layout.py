@@ -26,7 +26,11 @@ CREATE_KWARGS: dict = {"meta_block_size": 1 << 20}
 """``h5py.File(path, "w", **CREATE_KWARGS)`` for every new reference file.  HDF5's default (earliest) object
 formats, readable by any HDF5 >= 1.8 (``libver=("v108"|"v110", "latest")`` measured no faster); metadata is
 allocated in 1 MiB blocks instead of 2 KiB ones, so object headers of many sequences sit together instead of
-between their raw data (fewer, larger metadata writes; measured ~10 % faster writes, same file size)."""
+between their raw data (fewer, larger metadata writes; measured ~10 % faster writes, same size for the 1,000-sequence
+benchmark file).  The block is reserved even in a small file (a one-sequence shard: 1.59 MB instead of 0.56 MB,
+measured), so :func:`interprior.reference.io.write_corpus` keeps HDF5's default below
+:data:`SMALL_FILE_SEQUENCES` sequences."""
+SMALL_FILE_SEQUENCES = 8
 HIDDEN_PREFIX = "__"
 """Names starting with this are internal (in-progress in-place updates); readers and the validator skip them."""
 

@@ -250,6 +250,9 @@ class ReferenceFile:
                              f"window [{start}, {stop}) is outside the sequence's {T} frames")
         out = {}
         for key, dsid, shape, dtype, timed, fspace, off in dsets:
+            if timed and shape[0] < stop:  # never read past a short dataset's end (its bytes belong to others)
+                raise InputError(self.path, f"sequences/{seq_id}/{key}",
+                                 f"has {shape[0]} rows, the window ends at frame {stop} (num_frames {T})")
             whole = not timed or (start == 0 and stop == shape[0])
             wshape = shape if whole else (stop - start,) + shape[1:]
             arr = np.empty(wshape, dtype=dtype)
