@@ -195,7 +195,7 @@ def test_fused_state_read_uses_each_envs_grid(scene, monkeypatch):
     from interprior.geometry import rotations as R
 
     local = R.quat_rotate_inverse(st.obj_quat[:, None], st.body_pos - st.obj_pos[:, None])
-    d, _ = query_sdf(stacked, local, torch.as_tensor(gidx)[:, None].expand(local.shape[:-1]))
+    d = torch.stack([query_sdf(grids[g], local[i])[0] for i, g in enumerate(gidx)])  # each grid on its own
     torch.testing.assert_close(st.body_obj_dist, d, atol=1e-5, rtol=1e-5)
     with pytest.raises(ValueError, match="grid_index"):
         FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody, m.nsensordata, scene.contact_adr,
@@ -203,3 +203,27 @@ def test_fused_state_read_uses_each_envs_grid(scene, monkeypatch):
     with pytest.raises(IndexError, match="grid_index"):
         FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody, m.nsensordata, scene.contact_adr,
                          stacked, np.full(8, 2))
+
+
+def test_hull_object_with_an_offset_centre_of_mass():
+    """A decomposed mesh object whose centre of mass is off its origin: each variant's COM is the scaled COM, its
+    mass and inertia follow the box formula, and each simulation gets its own shape's COM."""
+    from interprior.sim.mesh_object import MeshObject
+
+    h, c = np.array([0.2, 0.1, 0.15]), np.array([0.1, -0.05, 0.02])  # a box hull centred at c
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h + c
+    faces = np.array([[0, 1, 3], [0, 3, 2]])  # unused by the hull path
+    m1, i1 = box_inertia(h)
+    obj = MeshObject(corners, faces, "offset_box", hulls=(corners,), volume_m3=8 * h.prod(), com=c,
+                     inertia_unit_density=i1, sdf=BoxObject(tuple(h)).sdf_grid())
+    shapes = ShapeRandomization(count=2, uniform_scale=(1.2, 1.3), axis_scale=(0.8, 1.2))
+    sc = build_embodiment_scene("g1_39", obj, shapes=shapes)
+    v = sc.variants
+    for k in range(3):
+        mass, inertia = box_inertia(h * v.scales[k], rho=200.0)
+        assert v.mass[k] == pytest.approx(mass, rel=1e-9)
+        np.testing.assert_allclose(v.ipos[k], c * v.scales[k], atol=1e-9)
+        np.testing.assert_allclose(np.sort(v.inertia[k]), np.sort(np.diag(inertia)), rtol=1e-7)
+    b = MujocoCBackend(sc, 3, nthread=1)
+    b.apply_object_variants(np.array([2, 0, 1]))
+    np.testing.assert_allclose(b.batch.expand("body_ipos")[:, sc.object_body_id], v.ipos[[2, 0, 1]])

@@ -157,7 +157,10 @@ class HoiVecEnv:
         self.missing = torch.zeros(n, dtype=torch.long)
         self._act_dof = scene.actuator_dof_adr
         self.variant = None  # (N,) object shape per env (scene.variants, shape randomisation)
-        if scene.variants is not None:
+        if scene.variants is not None and cfg.backend != "cpu":
+            warnings.warn(f"object-shape variants need the C backend's per-simulation model fields; backend "
+                          f"{cfg.backend!r} simulates the original shape only", stacklevel=2)
+        elif scene.variants is not None:
             self.variant = assign_variants(n, scene.variants.count, self.gen)
             self.backend.apply_object_variants(self.variant.numpy())
             self._variant_sdf = scene.variants.sdf.to("cpu")

@@ -114,7 +114,8 @@ def redraw_positions(n: int, p: float, generator=None, device=None) -> torch.Ten
     while True:
         m = int(n * p + 6.0 * np.sqrt(n * p) + 16)  # enough gaps to pass n almost always; else draw more
         u = torch.rand(m, generator=generator, dtype=torch.float64, device=device)
-        gaps = torch.floor(torch.log1p(-u) / log_q).to(torch.long) + 1
+        # clamped to n before the integer cast: for tiny p a gap can exceed int64 (any gap >= n ends the draw)
+        gaps = torch.floor(torch.log1p(-u) / log_q).clamp_max(float(n)).to(torch.long) + 1
         pos = start + torch.cumsum(gaps, 0)
         out.append(pos[pos < n])
         if int(pos[-1]) >= n:

@@ -38,8 +38,9 @@ class ShapeRandomization:
     uniform_scale: tuple[float, float] = (0.9, 1.1)  # overall factor
     axis_scale: tuple[float, float] = (0.95, 1.05)  # extra per-axis factor of "nonuniform" variants
     kinds: tuple[str, ...] = ("uniform", "nonuniform")
-    seed: int = 0
-    sdf_resolution: int = 64  # samples along the longest axis of a rebuilt (non-uniform mesh) SDF grid
+    seed: int = 0  # fixed by default: runs with different seeds train on the same shapes (set it to vary them)
+    sdf_resolution: int = 128  # samples along the longest axis of a rebuilt (per-axis scaled mesh) SDF grid, with
+    # the asset pipeline's thin-part rule (its defaults: shape 0's grid comes from the same builder)
 
 
 def variant_scales(cfg: ShapeRandomization) -> np.ndarray:
@@ -66,10 +67,11 @@ def scaled_inertia(inertia: np.ndarray, scale: np.ndarray) -> np.ndarray:
     return np.trace(m2s) * np.eye(3) - m2s
 
 
-def scaled_object(obj, scale, sdf_resolution: int = 64):
+def scaled_object(obj, scale, sdf_resolution: int = 128, base_sdf: SdfGrid | None = None):
     """The object scaled per axis by ``scale`` (3,) about its origin: a :class:`~interprior.sim.scene.BoxObject`
     or :class:`~interprior.sim.mesh_object.MeshObject` of the same kind, with vertices, hulls, mass properties and
-    SDF grid of the scaled shape (uniform: the grid rescaled exactly; per-axis: rebuilt from the scaled mesh)."""
+    SDF grid of the scaled shape (uniform: ``base_sdf`` -- default the object's own grid -- rescaled exactly;
+    per-axis: rebuilt from the scaled mesh by the asset pipeline's builder at ``sdf_resolution``)."""
     from interprior.sim.mesh_object import MeshObject
     from interprior.sim.scene import BoxObject
 
@@ -82,14 +84,14 @@ def scaled_object(obj, scale, sdf_resolution: int = 64):
         raise TypeError(f"shape randomisation supports BoxObject and MeshObject, got {type(obj).__name__}")
     uniform = bool(np.allclose(s, s[0], rtol=0, atol=1e-12))
     if uniform:
-        sdf = obj.sdf_grid().scaled(float(s[0]))
+        sdf = (base_sdf if base_sdf is not None else obj.sdf_grid()).scaled(float(s[0]))
     else:
         import trimesh
 
         from interprior.assets_pipeline.sdf_grid import SdfConfig, build_sdf_grid
 
         mesh = trimesh.Trimesh(np.asarray(obj.vertices) * s, np.asarray(obj.faces), process=False)
-        sdf, _ = build_sdf_grid(mesh, SdfConfig(resolution=int(sdf_resolution), thin_fraction=0.0))
+        sdf, _ = build_sdf_grid(mesh, SdfConfig(resolution=int(sdf_resolution)))
     det = float(np.prod(s))
     return dataclasses.replace(
         obj, vertices=np.asarray(obj.vertices) * s, hulls=tuple(np.asarray(h) * s for h in obj.hulls),
@@ -158,13 +160,16 @@ class ObjectVariants:
         return int(len(self.mass))
 
 
-def add_object_variants(spec, obj, cfg, shapes: ShapeRandomization, body_name: str) -> tuple[list, list, np.ndarray]:
+def add_object_variants(spec, obj, cfg, shapes: ShapeRandomization, body_name: str,
+                        base_sdf: SdfGrid | None = None) -> tuple[list, list, np.ndarray]:
     """Add the ``shapes.count`` scaled variants' geoms to the object body ``body_name`` already holding ``obj``.
 
     Returns (the K objects, ``obj`` first; each one's collision geom names; scales (K, 3)).  Sets the body's
     explicit inertial to shape 0's, so the model's own values are the original object's."""
     scales = variant_scales(shapes)
-    objs = [obj] + [scaled_object(obj, s, shapes.sdf_resolution) for s in scales[1:]]
+    if base_sdf is None:  # computed once (a bare mesh's grid is built here, not once per variant)
+        base_sdf = obj.sdf_grid()
+    objs = [obj] + [scaled_object(obj, s, shapes.sdf_resolution, base_sdf) for s in scales[1:]]
     body = spec.body(body_name)
     names = [[g.name for g in body.geoms if g.contype != 0 or g.conaffinity != 0]]
     for k, v in enumerate(objs[1:], start=1):

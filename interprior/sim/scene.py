@@ -202,7 +202,7 @@ def build_scene(robot_spec, body_names: list[str], obj=None, cfg: SceneConfig = 
     if has_obj and shapes is not None and shapes.count > 0:
         from interprior.sim import object_variants as OV
 
-        added = OV.add_object_variants(spec, obj, cfg, shapes, OBJECT_BODY)
+        added = OV.add_object_variants(spec, obj, cfg, shapes, OBJECT_BODY, sdf)
     if has_obj:
         _set_object_bits(spec)
         if cfg.contact_sensors:
