@@ -210,9 +210,11 @@ def test_hull_object_with_an_offset_centre_of_mass():
     mass and inertia follow the box formula, and each simulation gets its own shape's COM."""
     from interprior.sim.mesh_object import MeshObject
 
+    from interprior.procedural import box_mesh
+
     h, c = np.array([0.2, 0.1, 0.15]), np.array([0.1, -0.05, 0.02])  # a box hull centred at c
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h + c
-    faces = np.array([[0, 1, 3], [0, 3, 2]])  # unused by the hull path
+    verts, faces = box_mesh(2 * h)
+    corners = np.asarray(verts, dtype=np.float64) + c
     m1, i1 = box_inertia(h)
     obj = MeshObject(corners, faces, "offset_box", hulls=(corners,), volume_m3=8 * h.prod(), com=c,
                      inertia_unit_density=i1, sdf=BoxObject(tuple(h)).sdf_grid())
