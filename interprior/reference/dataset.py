@@ -121,6 +121,8 @@ class InMemoryCorpus:
                             reads.append((off, dest))
                     elif dest.size:
                         dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, dest)
+                if fk.gid is not None:  # opened by name (no index): let this sequence's dataset ids close now
+                    fk.by_key.clear()
             _read_runs(ref, reads)
             emb_name = metas[0].embodiment
             emb = ref.embodiments.get(emb_name)
