@@ -16,6 +16,27 @@ import math
 import numba
 import numpy as np
 
+from .intermimic_layout import (
+    BODY_POS_START,
+    BODY_ROT_START,
+    CONTACT_HUMAN_START,
+    CONTACT_OBJ_COL,
+    DOF_START,
+    NUM_BODIES,
+    NUM_COLS,
+    NUM_DOF_BODIES,
+    OBJ_POS_START,
+    OBJ_ROT_START,
+    PAD_A,
+    PAD_B,
+    ROOT_POS_START,
+    ROOT_ROT_START,
+)
+
+_NQ = 4 * NUM_BODIES  # body-quaternion values per frame
+_NP = 3 * NUM_BODIES  # body-position values per frame
+_ND = 3 * NUM_DOF_BODIES  # exp-map values per frame
+
 #: Slots of the per-file statistics written by :func:`split_kernel` (read by ``intermimic._split_compiled``).
 STAT_INNER_ZERO_ROW, STAT_PAD_7_9, STAT_PAD_325_330 = 0, 1, 2  # first all-zero pose row (-1: none); 0/1 flags
 STAT_ROOT_NORM, STAT_OBJ_NORM, STAT_BODY_NORM = 3, 4, 5  # max |norm - 1| of each quaternion block
@@ -28,10 +49,10 @@ NUM_STATS = 11
 @numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 def _pose_row_is_zero(a, t):  # pragma: no cover - compiled
     """Whether row ``t`` of ``a`` (T, 591) is zero in every pose and object column (0:331 and 383:591)."""
-    for j in range(331):
+    for j in range(CONTACT_HUMAN_START):
         if a[t, j] != 0.0:
             return False
-    for j in range(383, 591):
+    for j in range(BODY_ROT_START, NUM_COLS):
         if a[t, j] != 0.0:
             return False
     return True
@@ -140,31 +161,32 @@ def split_kernel(a, skip, fingers, wrists, parents, body_pos, body_quat, root_qu
     """
     n = a.shape[0] - skip
     bq, bp, dx = body_quat.reshape(-1), body_pos.reshape(-1), dof_exp.reshape(-1)  # flat views
-    div = np.empty(208)  # the 52 quaternions' divisors of one frame, 4 each
+    div = np.empty(_NQ)  # the 52 quaternions' divisors of one frame, 4 each
     inner_zero, pad_a, pad_b, bad_h, bad_o = -1, False, False, False, False
     err_root, err_obj, err_body, mismatch = 0.0, 0.0, 0.0, 0.0
     for i in range(n):
         t = i + skip
         if inner_zero < 0 and _pose_row_is_zero(a, t):
             inner_zero = i
-        pad_a |= a[t, 7] != 0.0 or a[t, 8] != 0.0
-        for j in range(325, 330):
+        for j in range(PAD_A[0], PAD_A[1]):
+            pad_a |= a[t, j] != 0.0
+        for j in range(PAD_B[0], PAD_B[1]):
             pad_b |= a[t, j] != 0.0
-        err_root = max(err_root, _unit_wxyz(a, t, 3, root_quat, i))
-        err_obj = max(err_obj, _unit_wxyz(a, t, 321, obj_quat, i))
-        for b in range(52):
-            err_body = max(err_body, _wxyz_and_norm(a, t, 383 + 4 * b, bq, 208 * i + 4 * b, div, 4 * b))
-        _divide(bq[208 * i:208 * i + 208], div)
-        _copy(bp[156 * i:156 * i + 156], a[t, 162:318])
+        err_root = max(err_root, _unit_wxyz(a, t, ROOT_ROT_START, root_quat, i))
+        err_obj = max(err_obj, _unit_wxyz(a, t, OBJ_ROT_START, obj_quat, i))
+        for b in range(NUM_BODIES):
+            err_body = max(err_body, _wxyz_and_norm(a, t, BODY_ROT_START + 4 * b, bq, _NQ * i + 4 * b, div, 4 * b))
+        _divide(bq[_NQ * i:_NQ * i + _NQ], div)
+        _copy(bp[_NP * i:_NP * i + _NP], a[t, BODY_POS_START:OBJ_POS_START])
         for k in range(3):
-            obj_pos[i, k] = a[t, 318 + k]
-            mismatch = max(mismatch, abs(np.float64(a[t, k]) - np.float64(a[t, 162 + k])))
-        _copy(dx[153 * i:153 * i + 153], a[t, 9:162])
-        c = a[t, 330]
+            obj_pos[i, k] = a[t, OBJ_POS_START + k]
+            mismatch = max(mismatch, abs(np.float64(a[t, ROOT_POS_START + k]) - np.float64(a[t, BODY_POS_START + k])))
+        _copy(dx[_ND * i:_ND * i + _ND], a[t, DOF_START:BODY_POS_START])
+        c = a[t, CONTACT_OBJ_COL]
         bad_o |= c != 0.0 and c != 1.0
         contact_o[i] = np.int8(c)
-        for b in range(52):
-            c = a[t, 331 + b]
+        for b in range(NUM_BODIES):
+            c = a[t, CONTACT_HUMAN_START + b]
             bad_h |= c != -1.0 and c != 0.0 and c != 1.0
             contact_h[i, b] = np.int8(c)
     reach, bone_std = finger_stats(body_pos, fingers, wrists, parents)
@@ -179,11 +201,13 @@ def split(a: np.ndarray, skip: int, fingers: np.ndarray, wrists: np.ndarray, par
     """Allocate the outputs of :func:`split_kernel` for rows ``skip:`` of a C-contiguous (T, 591) float32 tensor
     ``a`` and run it; returns ``(body_pos, body_quat, root_quat, obj_pos, obj_quat, dof_exp, contact_h, contact_o,
     stats)``."""
-    if a.dtype != np.float32 or a.ndim != 2 or a.shape[1] != 591 or not a.flags.c_contiguous:
-        raise ValueError(f"expected a C-contiguous (T, 591) float32 tensor, got {a.dtype} {a.shape}")
-    n = a.shape[0] - int(skip)
-    out = (np.empty((n, 52, 3), np.float32), np.empty((n, 52, 4)), np.empty((n, 4)), np.empty((n, 3)),
-           np.empty((n, 4)), np.empty((n, 51, 3)), np.empty((n, 52), np.int8), np.empty(n, np.int8),
+    if a.dtype != np.float32 or a.ndim != 2 or a.shape[1] != NUM_COLS or not a.flags.c_contiguous:
+        raise ValueError(f"expected a C-contiguous (T, {NUM_COLS}) float32 tensor, got {a.dtype} {a.shape}")
+    if not 0 <= int(skip) < a.shape[0]:  # the kernel does not bounds-check (numba wraps negative indices)
+        raise ValueError(f"skip must lie in [0, {a.shape[0]}), got {skip}")
+    n, nb = a.shape[0] - int(skip), NUM_BODIES
+    out = (np.empty((n, nb, 3), np.float32), np.empty((n, nb, 4)), np.empty((n, 4)), np.empty((n, 3)),
+           np.empty((n, 4)), np.empty((n, NUM_DOF_BODIES, 3)), np.empty((n, nb), np.int8), np.empty(n, np.int8),
            np.empty(NUM_STATS))  # fmt: skip
     split_kernel(a, int(skip), fingers, wrists, parents, *out)
     return out

@@ -58,17 +58,21 @@ from .intermimic_fingers import (  # noqa: F401 - re-exported: the finger-defect
     repair_fingers,
 )
 
-NUM_COLS = 591
-# Named column blocks of the (T, 591) tensor.
-ROOT_POS, ROOT_ROT = slice(0, 3), slice(3, 7)
-DOF_POS = slice(9, 162)  # 51 x 3 exp-maps, bodies 1..51
-BODY_POS = slice(162, 318)  # 52 x 3
-OBJ_POS, OBJ_ROT = slice(318, 321), slice(321, 325)
-CONTACT_OBJ = 330
-CONTACT_HUMAN = slice(331, 383)  # 52
-BODY_ROT = slice(383, 591)  # 52 x 4
-ZERO_COLS = (slice(7, 9), slice(325, 330))
-POSE_COLS = np.r_[0:331, 383:591]  # everything but the per-body contact labels
+# Named column blocks of the (T, 591) tensor (re-exported: the layout lives in intermimic_layout).
+from .intermimic_layout import (  # noqa: E402, F401
+    BODY_POS,
+    BODY_ROT,
+    CONTACT_HUMAN,
+    CONTACT_OBJ,
+    DOF_POS,
+    NUM_COLS,
+    OBJ_POS,
+    OBJ_ROT,
+    POSE_COLS,
+    ROOT_POS,
+    ROOT_ROT,
+    ZERO_COLS,
+)
 
 #: OMOMO subjects held out by the OMOMO code (``hand_foot_dataset.py``).
 OMOMO_TEST_SUBJECTS = ("sub16", "sub17")
@@ -116,7 +120,7 @@ def leading_zero_rows(arr: np.ndarray) -> int:
     return int(np.argmin(zero)) if not zero.all() else arr.shape[0]
 
 
-def split_tensor(arr: np.ndarray, path: str | Path) -> Tensor591:
+def split_tensor(arr: np.ndarray, path: str | Path, row_offset: int = 0) -> Tensor591:
     """Named, validated wxyz blocks of a (T, 591) tensor (leading zero rows already dropped); the numpy reference
     of the compiled split (``_intermimic_numba.split_kernel``) that :func:`convert_tensor` uses."""
     a = as_array(arr, path, "tensor", (None, NUM_COLS))
@@ -126,7 +130,7 @@ def split_tensor(arr: np.ndarray, path: str | Path) -> Tensor591:
     contact_h = a[:, CONTACT_HUMAN]
     _raise_if_invalid(
         path, pad_nonzero=[bool(np.any(a[:, sl] != 0)) for sl in ZERO_COLS],
-        inner_zero_row=int(zero_rows[0]) if zero_rows.size else -1,
+        inner_zero_row=int(zero_rows[0]) + row_offset if zero_rows.size else -1,
         norm_err=[float(np.abs(np.linalg.norm(q, axis=-1) - 1.0).max()) for q in quats],
         contact_human_bad=not np.isin(contact_h, (-1.0, 0.0, 1.0)).all(),
         contact_obj_bad=not np.isin(a[:, CONTACT_OBJ], (0.0, 1.0)).all(),
@@ -189,9 +193,10 @@ def to_tensor(seq) -> np.ndarray:
 _ALL_DOF_BODIES = np.arange(51, dtype=np.int64)
 
 
-def _split_numpy(a: np.ndarray, path: Path) -> tuple[Tensor591, dict, float]:
-    """(blocks, finger_defect, max |root_pos - body_pos[:, 0]| m) of rows without leading zero rows."""
-    t = split_tensor(a, path)
+def _split_numpy(a: np.ndarray, path: Path, row_offset: int = 0) -> tuple[Tensor591, dict, float]:
+    """(blocks, finger_defect, max |root_pos - body_pos[:, 0]| m) of rows without leading zero rows (the first of
+    which is the file's row ``row_offset``: errors name file rows)."""
+    t = split_tensor(a, path, row_offset)
     return t, finger_defect(t.body_pos), float(np.abs(t.root_pos - t.body_pos[:, 0]).max())
 
 
@@ -201,7 +206,7 @@ def _split_compiled(fast, arr: np.ndarray, skip: int, path: Path) -> tuple[Tenso
     bp, bq, rq, op, oq, dof, ch, co, st = fast.split(arr, skip, _FINGER_BODIES, _FINGER_WRIST, _FINGER_PARENT)
     _raise_if_invalid(
         path, pad_nonzero=(st[fast.STAT_PAD_7_9] > 0, st[fast.STAT_PAD_325_330] > 0),
-        inner_zero_row=int(st[fast.STAT_INNER_ZERO_ROW]),
+        inner_zero_row=int(st[fast.STAT_INNER_ZERO_ROW]) + skip if st[fast.STAT_INNER_ZERO_ROW] >= 0 else -1,
         norm_err=[float(st[k]) for k in (fast.STAT_ROOT_NORM, fast.STAT_OBJ_NORM, fast.STAT_BODY_NORM)],
         contact_human_bad=st[fast.STAT_CONTACT_HUMAN] > 0, contact_obj_bad=st[fast.STAT_CONTACT_OBJ] > 0,
     )  # fmt: skip
@@ -300,7 +305,7 @@ def convert_tensor(
         raise InputError(path, "tensor", "every row is zero")
     if skip:
         notes.append(f"dropped {skip} leading all-zero row(s)")
-    t, defect, root_mismatch = _split_compiled(fast, arr, skip, path) if fast else _split_numpy(arr[skip:], path)
+    t, defect, root_mismatch = _split_compiled(fast, arr, skip, path) if fast else _split_numpy(arr[skip:], path, skip)
     body_pos, contact_h = t.body_pos, t.contact_human
     extra = {"skipped_leading_rows": skip, "finger_defect": "none", "skeleton_kind": "source_joints",
              "floor_rule": "source", "source_variant": variant}

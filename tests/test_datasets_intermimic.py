@@ -228,6 +228,10 @@ def _broken(good, name):
     if name == "inner_zero":
         a[5, im.POSE_COLS] = 0.0
         return a, "row 5"
+    if name == "inner_zero_after_skip":  # a leading zero row is dropped; the error still names the file's row
+        a[0, im.POSE_COLS] = 0.0
+        a[5, im.POSE_COLS] = 0.0
+        return a, "row 5"
     if name == "root_quat":
         a[2, 3:7] *= 1.01
         return a, "root_rot (cols 3:7)"
@@ -247,7 +251,7 @@ def _broken(good, name):
     return a, "root_pos (cols 0:3)"
 
 
-@pytest.mark.parametrize("name", ["pad", "pad2", "inner_zero", "root_quat", "obj_quat", "body_quat",
+@pytest.mark.parametrize("name", ["pad", "pad2", "inner_zero", "inner_zero_after_skip", "root_quat", "obj_quat", "body_quat",
                                   "contact_human", "contact_obj", "root"])
 def test_compiled_and_numpy_paths_refuse_alike(name, monkeypatch):
     """Each defect is refused naming its field, identically by the compiled and the numpy path."""
