@@ -14,7 +14,7 @@ on its non-zero columns only (root + the dofs that move its body) and add it str
 ~40 % of the main solve).  The torch path (:func:`interprior.retarget.kinematics.point_jacobian` /
 :func:`~interprior.retarget.kinematics.normal_jacobian_rows` + batched matmuls) is the reference and the fallback
 when numba is missing or ``INTERPRIOR_NO_NUMBA=1``; both give the same blocks up to float rounding
-(tests/test_retarget_kinematics.py).
+(tests/test_retarget_normal_eq.py).
 """
 
 from __future__ import annotations
