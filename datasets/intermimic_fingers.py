@@ -99,16 +99,9 @@ def repair_contact_labels(labels: np.ndarray) -> np.ndarray:
     return fixed
 
 
-_NUMBA = None
-
 
 def _kernels():
     """:mod:`interprior.datasets._intermimic_numba`, or None where numba is not installed (numpy path)."""
-    global _NUMBA
-    if _NUMBA is None:
-        try:
-            from . import _intermimic_numba as mod
-        except ImportError:
-            mod = False
-        _NUMBA = mod
-    return _NUMBA or None
+    from interprior._numba import optional_module
+
+    return optional_module("interprior.datasets._intermimic_numba", honour_env=False)

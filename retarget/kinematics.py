@@ -155,25 +155,12 @@ class FkResult:
     root_jr: torch.Tensor
 
 
-_KIN = None
-
-
 def compiled_kernels():
     """:mod:`interprior.retarget._kin_numba`, or None when numba is unavailable or disabled
     (``INTERPRIOR_NO_NUMBA=1``)."""
-    global _KIN
-    if _KIN is None:
-        import os
+    from interprior._numba import optional_module
 
-        if os.environ.get("INTERPRIOR_NO_NUMBA"):
-            return None
-        try:
-            from interprior.retarget import _kin_numba
-        except ImportError:  # numba missing: torch path
-            _KIN = False
-        else:
-            _KIN = _kin_numba
-    return _KIN or None
+    return optional_module("interprior.retarget._kin_numba")
 
 
 def _np(a, dtype) -> np.ndarray:

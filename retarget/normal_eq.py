@@ -19,29 +19,18 @@ when numba is missing or ``INTERPRIOR_NO_NUMBA=1``; both give the same blocks up
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import torch
 from interprior.retarget import kinematics as K
 
-_KERNELS = None
+from interprior._numba import optional_module
+
 _CHAINS: dict[int, tuple[torch.Tensor, np.ndarray, np.ndarray]] = {}
 
 
 def kernels():
     """The compiled kernel module, or None when numba is unavailable or disabled (``INTERPRIOR_NO_NUMBA=1``)."""
-    global _KERNELS
-    if _KERNELS is None:
-        if os.environ.get("INTERPRIOR_NO_NUMBA"):
-            return None
-        try:
-            from interprior.retarget import _rows_numba
-        except ImportError:  # numba missing: torch fallback
-            _KERNELS = False
-        else:
-            _KERNELS = _rows_numba
-    return _KERNELS or None
+    return optional_module("interprior.retarget._rows_numba")
 
 
 def dof_chains(tree: K.KinematicTree) -> tuple[np.ndarray, np.ndarray]:

@@ -105,24 +105,12 @@ def _check(local_aa, rest_joints, parents, trans, dtype):
     return np.ascontiguousarray(local_aa, dtype=dtype), off, par, trans
 
 
-_KERNEL = None
-
-
 def _numba_kernel():
     """The compiled kernel, or None when numba is unavailable or disabled (``INTERPRIOR_NO_NUMBA=1``)."""
-    global _KERNEL
-    if _KERNEL is None:
-        import os
+    from interprior._numba import optional_module
 
-        if os.environ.get("INTERPRIOR_NO_NUMBA"):
-            return None
-        try:
-            from interprior.body_models._fk_numba import fk_kernel
-        except ImportError:  # numba missing: numpy fallback
-            _KERNEL = False
-        else:
-            _KERNEL = fk_kernel
-    return _KERNEL or None
+    mod = optional_module("interprior.body_models._fk_numba")
+    return None if mod is None else mod.fk_kernel
 
 
 def _fk_numba(local_aa, rest_joints, parents, trans, dtype):

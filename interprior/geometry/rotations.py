@@ -431,17 +431,9 @@ def angular_velocity(q: np.ndarray | Array, fps: float) -> Array:
 
 def _numba_kernels():
     """The compiled kernels module, or None where numba is not installed (the numpy paths are used then)."""
-    global _NUMBA
-    if _NUMBA is None:
-        try:
-            from interprior.geometry import _rotations_numba as mod
-        except ImportError:
-            mod = False
-        _NUMBA = mod
-    return _NUMBA or None
+    from interprior._numba import optional_module
 
-
-_NUMBA = None
+    return optional_module("interprior.geometry._rotations_numba", honour_env=False)
 
 
 def linear_velocity(p: Array, fps: float) -> Array:
