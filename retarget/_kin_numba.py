@@ -23,6 +23,14 @@ import numpy as np
 from interprior.geometry._rotations_numba import _exp_quat
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _skew(K, x, y, z):  # pragma: no cover - compiled
+    """``K`` (3, 3) <- the cross-product matrix [v]x of v = (x, y, z)."""
+    K[0, 0], K[0, 1], K[0, 2] = 0.0, -z, y
+    K[1, 0], K[1, 1], K[1, 2] = z, 0.0, -x
+    K[2, 0], K[2, 1], K[2, 2] = -y, x, 0.0
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def forward_kernel(x, root_ref, parent, bpos, brot, axis, anchor, dof, pos, rot, axis_w, anchor_w, jr):  # pragma: no cover
     N = x.shape[0]
@@ -53,15 +61,7 @@ def forward_kernel(x, root_ref, parent, bpos, brot, axis, anchor, dof, pos, rot,
         else:
             a = (1 - math.cos(th)) / th2
             b = (th - math.sin(th)) / (th2 * th)
-        Kx[0, 0] = 0.0
-        Kx[0, 1] = -vz
-        Kx[0, 2] = vy
-        Kx[1, 0] = vz
-        Kx[1, 1] = 0.0
-        Kx[1, 2] = -vx
-        Kx[2, 0] = -vy
-        Kx[2, 1] = vx
-        Kx[2, 2] = 0.0
+        _skew(Kx, vx, vy, vz)
         for i in range(3):
             for j in range(3):
                 k2 = Kx[i, 0] * Kx[0, j] + Kx[i, 1] * Kx[1, j] + Kx[i, 2] * Kx[2, j]
@@ -93,15 +93,7 @@ def forward_kernel(x, root_ref, parent, bpos, brot, axis, anchor, dof, pos, rot,
                 s = math.sin(q)
                 c1 = 1.0 - math.cos(q)
                 # Rodrigues I + s [a]x + (1 - cos) [a]x^2 for a unit axis
-                Kx[0, 0] = 0.0
-                Kx[0, 1] = -az
-                Kx[0, 2] = ay
-                Kx[1, 0] = az
-                Kx[1, 1] = 0.0
-                Kx[1, 2] = -ax
-                Kx[2, 0] = -ay
-                Kx[2, 1] = ax
-                Kx[2, 2] = 0.0
+                _skew(Kx, ax, ay, az)
                 for i in range(3):
                     for j in range(3):
                         k2 = Kx[i, 0] * Kx[0, j] + Kx[i, 1] * Kx[1, j] + Kx[i, 2] * Kx[2, j]

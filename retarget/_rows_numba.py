@@ -22,6 +22,15 @@ import numpy as np
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _hinge_column(f, d, px, py, pz, axis_w, anchor_w):  # pragma: no cover - compiled
+    """d p / d q_d of a world point (px, py, pz) m moved by hinge ``d`` of frame ``f``: ``a x (p - c)`` with the
+    hinge's world axis ``a`` and anchor ``c`` (m)."""
+    ax, ay, az = axis_w[f, d, 0], axis_w[f, d, 1], axis_w[f, d, 2]
+    qx, qy, qz = px - anchor_w[f, d, 0], py - anchor_w[f, d, 1], pz - anchor_w[f, d, 2]
+    return ay * qz - az * qy, az * qx - ax * qz, ax * qy - ay * qx
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 def _add_point(f, b, px, py, pz, nx, ny, nz, sign, root_pos, W, axis_w, anchor_w, chain, chain_len, val):
     """Add ``sign * n . d(p)/dx`` of point p on body b (frame f) into the dense row ``val (n,)``."""
     val[0] += sign * nx
@@ -37,13 +46,8 @@ def _add_point(f, b, px, py, pz, nx, ny, nz, sign, root_pos, W, axis_w, anchor_w
         val[3 + k] += sign * (W[f, 0, k] * cx + W[f, 1, k] * cy + W[f, 2, k] * cz)
     for i in range(chain_len[b]):
         d = chain[b, i]
-        ax = axis_w[f, d, 0]
-        ay = axis_w[f, d, 1]
-        az = axis_w[f, d, 2]
-        qx = px - anchor_w[f, d, 0]
-        qy = py - anchor_w[f, d, 1]
-        qz = pz - anchor_w[f, d, 2]
-        val[6 + d] += sign * (nx * (ay * qz - az * qy) + ny * (az * qx - ax * qz) + nz * (ax * qy - ay * qx))
+        jx, jy, jz = _hinge_column(f, d, px, py, pz, axis_w, anchor_w)
+        val[6 + d] += sign * (nx * jx + ny * jy + nz * jz)
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
@@ -175,16 +179,8 @@ def points_kernel(pw, body, target, w, root_pos, W, axis_w, anchor_w, chain, cha
             cnt = 6
             for i in range(chain_len[b]):
                 d = chain[b, i]
-                ax = axis_w[f, d, 0]
-                ay = axis_w[f, d, 1]
-                az = axis_w[f, d, 2]
-                qx = px - anchor_w[f, d, 0]
-                qy = py - anchor_w[f, d, 1]
-                qz = pz - anchor_w[f, d, 2]
                 c = 6 + d
-                J[0, c] = ay * qz - az * qy
-                J[1, c] = az * qx - ax * qz
-                J[2, c] = ax * qy - ay * qx
+                J[0, c], J[1, c], J[2, c] = _hinge_column(f, d, px, py, pz, axis_w, anchor_w)
                 idx[cnt] = c
                 cnt += 1
             for a in range(3):
