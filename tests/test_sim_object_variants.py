@@ -208,9 +208,8 @@ def test_fused_state_read_uses_each_envs_grid(scene, monkeypatch):
 def test_hull_object_with_an_offset_centre_of_mass():
     """A decomposed mesh object whose centre of mass is off its origin: each variant's COM is the scaled COM, its
     mass and inertia follow the box formula, and each simulation gets its own shape's COM."""
-    from interprior.sim.mesh_object import MeshObject
-
     from interprior.procedural import box_mesh
+    from interprior.sim.mesh_object import MeshObject
 
     h, c = np.array([0.2, 0.1, 0.15]), np.array([0.1, -0.05, 0.02])  # a box hull centred at c
     verts, faces = box_mesh(2 * h)
