@@ -43,7 +43,12 @@ _F2A, _F3A = "float32[:, :]", "float32[:, :, :]"
 _STATE = ", ".join([_F3A] * 4 + [_F2A] * 4 + [_F3A, _F2A, _F2A])
 _OBS_SIG = f"void({_STATE}, float32[:, ::1])"
 _GOAL_SIG = (f"void({_STATE}, {_STATE}, int64[:, :], boolean[:, :, :], boolean[:, :, :], boolean[:, :], int64[:, :], "
-             "float32[:, :, ::1], float32[:, :, ::1], boolean)")
+             "float32[:, :, ::1], float32[:, :, ::1], uint16[:, :, ::1], uint16[:, :, ::1], boolean, boolean)")
+# bfloat16 rounding of float32 bits (c10::BFloat16's round-to-nearest-even; NaN -> the quiet NaN 0x7FC0)
+_U16, _U_BIAS, _U_ABS, _U_INF, _BF16_NAN = np.uint32(16), np.uint32(0x7FFF), np.uint32(0x7FFFFFFF), np.uint32(
+    0x7F800000), np.uint16(0x7FC0)
+_U1 = np.uint32(1)
+_BF16_ONE = np.uint16(0x3F80)
 
 
 @numba.njit(inline="always")
@@ -201,16 +206,23 @@ def _log_block(qr, qc, lg):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
+def _finite_row(fr, count):  # pragma: no cover - compiled
+    """Whether the first ``count`` entries of ``fr`` are all finite."""
+    ok = True
+    for q in range(count):
+        v = fr[q]
+        ok &= v - v == _F0
+    return ok
+
+
+@numba.njit(inline="always")
 def _masked_row(fr, mr, mh, mi, mo, nb):  # pragma: no cover - compiled
     """The masked token ``mr`` from the full token ``fr`` (one (env, goal)): ``fr * mask`` per feature, masks
     ``mh`` / ``mi`` (B,) / ``mo`` bool.  A finite row (always, short of a NaN / inf state) is zero-filled and only
     the revealed bodies are copied (hidden entries +0.0; torch's ``x * 0`` gives -0.0 for negative x, which
     compares equal); a row with a NaN / inf entry is multiplied out, so hidden entries are NaN as in torch."""
     o_obj, o_int, o_mh, o_mo, o_mi, o_off = 12 * nb, 12 * nb + 12, 17 * nb + 12, 18 * nb + 12, 18 * nb + 13, 19 * nb + 13
-    ok = True
-    for q in range(o_mh):
-        v = fr[q]
-        ok &= v - v == _F0
+    ok = _finite_row(fr, o_mh)
     if ok:
         for q in range(o_mh):
             mr[q] = _F0
@@ -237,21 +249,59 @@ def _masked_row(fr, mr, mh, mi, mo, nb):  # pragma: no cover - compiled
     mr[o_mo], mr[o_off] = m, fr[o_off]
 
 
+@numba.njit(inline="always")
+def _to_bf16(src, dst):  # pragma: no cover - compiled
+    """``dst[q]`` = bfloat16 bits of the float32 whose bits are ``src[q]`` (uint32 view of a float32 row): round to
+    nearest even, as ``torch.Tensor.to(torch.bfloat16)``; NaN -> 0x7FC0.  Branch-free: LLVM vectorises it."""
+    for q in range(src.shape[0]):
+        u = src[q]
+        r = np.uint16((u + ((u >> _U16) & _U1) + _U_BIAS) >> _U16)
+        dst[q] = _BF16_NAN if (u & _U_ABS) > _U_INF else r
+
+
+@numba.njit(inline="always")
+def _masked_row16(fr, mr, mh, mi, mo, nb):  # pragma: no cover - compiled
+    """:func:`_masked_row` on bfloat16 rows (uint16 bits) of a *finite* full row: zero-fill, copy the revealed
+    bodies' bits, mask columns 1.0 / 0.0.  Equal to rounding the float32 masked row (round(x * 1) = round(x))."""
+    o_obj, o_int, o_mh, o_mo, o_mi, o_off = 12 * nb, 12 * nb + 12, 17 * nb + 12, 18 * nb + 12, 18 * nb + 13, 19 * nb + 13
+    z = np.uint16(0)
+    for q in range(o_mh):
+        mr[q] = z
+    for b in range(nb):
+        if mh[b]:
+            for q in range(12 * b, 12 * b + 12):
+                mr[q] = fr[q]
+        if mi[b]:
+            for q in range(o_int + 5 * b, o_int + 5 * b + 5):
+                mr[q] = fr[q]
+        mr[o_mh + b] = _BF16_ONE if mh[b] else z
+        mr[o_mi + b] = _BF16_ONE if mi[b] else z
+    if mo:
+        for q in range(o_obj, o_obj + 12):
+            mr[q] = fr[q]
+    mr[o_mo], mr[o_off] = _BF16_ONE if mo else z, fr[o_off]
+
+
 @numba.njit(_GOAL_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                 rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
-                index, mask_h, mask_i, mask_o, offsets, goal, full, masked):  # pragma: no cover - compiled
-    """Masked and full goal tokens (N, G, 19 B + 14) float32, gathering the goal frames from a reference library.
+                index, mask_h, mask_i, mask_o, offsets, goal, full, goal16, full16, masked,
+                half):  # pragma: no cover - compiled
+    """Masked and full goal tokens (N, G, 19 B + 14), gathering the goal frames from a reference library.
 
     Current state: as :func:`observation_kernel` (N, ...).  Library (prefix ``r``): the same fields with leading dim
     F (frames).  ``index`` (N, G) int64 frame of each goal; masks (N, G, B), (N, G, B), (N, G) bool (True =
     revealed); ``offsets`` (N, G) int64 frames; ``masked`` False skips the masked tokens (``goal`` is not written:
-    with all-revealed masks it equals ``full``).  Equal to ``goal_tokens(goal_residual(lib[index], cur), masks,
-    offsets)``: residuals Delta(y_goal, x_t) (differences; log map of q_goal q_cur^-1) in x_t's heading frame.
+    with all-revealed masks it equals ``full``).  ``half`` False: float32 tokens into ``goal`` / ``full``;
+    True: bfloat16 tokens (uint16 bits) into ``goal16`` / ``full16``, each the float32 token rounded to nearest
+    even (the float32 row is built in an L1 scratch row, then rounded; the unused pair may be empty).  Equal to
+    ``goal_tokens(goal_residual(lib[index], cur), masks, offsets)``: residuals Delta(y_goal, x_t) (differences;
+    log map of q_goal q_cur^-1) in x_t's heading frame.
 
     Per (env, goal): the body log maps first, in blocks of ``_BLK`` bodies (quaternions copied into small
     structure-of-arrays scratch rows so the branch-free log map vectorises), then one scalar pass over the bodies
-    writing the full token row, then the masked row from it (:func:`_masked_row`).
+    writing the full token row, then the masked row from it (:func:`_masked_row`; bfloat16: :func:`_masked_row16`
+    from the rounded full row, which equals rounding the float32 masked row when the row is finite).
     """
     n_env, n_goal, nb = index.shape[0], index.shape[1], bp.shape[1]
     o_obj, o_int = 12 * nb, 12 * nb + 12
@@ -260,6 +310,10 @@ def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
     qc = np.zeros((nblk, 4 * _BLK), np.float32)  # current body quaternions, per block (padding lanes stay 0)
     qr = np.zeros((nblk, 4 * _BLK), np.float32)  # goal-frame body quaternions
     lg = np.zeros((nblk, 3 * _BLK), np.float32)  # their log maps
+    n_tok = 19 * nb + 14
+    scr = np.zeros(n_tok, np.float32)  # bfloat16 outputs: the float32 full row, then rounded into full16
+    scr_m = np.zeros(n_tok, np.float32)  # and a masked float32 row for a non-finite full row
+    scr_u, scr_mu = scr.view(np.uint32), scr_m.view(np.uint32)
     for n in range(n_env):
         c, s = _heading(bq[n, 0, 0], bq[n, 0, 1], bq[n, 0, 2], bq[n, 0, 3])
         for b in range(nb):
@@ -267,7 +321,7 @@ def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                 qc[b // _BLK, q * _BLK + b % _BLK] = bq[n, b, q]
         for g in range(n_goal):
             f = index[n, g]
-            fr = full[n, g]
+            fr = scr if half else full[n, g]
             for b in range(nb):
                 for q in range(4):
                     qr[b // _BLK, q * _BLK + b % _BLK] = rbq[f, b, q]
@@ -310,5 +364,12 @@ def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
             _put3(fr, o_obj + 6, l0, l1, l2, _F1)
             _put3(fr, o_obj + 9, a0, a1, a2, _F1)
             fr[o_mo], fr[o_off] = _F1, np.float32(offsets[n, g])
-            if masked:
+            if half:
+                _to_bf16(scr_u, full16[n, g])
+                if masked and _finite_row(scr, o_mh):
+                    _masked_row16(full16[n, g], goal16[n, g], mask_h[n, g], mask_i[n, g], mask_o[n, g], nb)
+                elif masked:  # NaN / inf entries: multiplied out in float32 (hidden entries NaN), then rounded
+                    _masked_row(scr, scr_m, mask_h[n, g], mask_i[n, g], mask_o[n, g], nb)
+                    _to_bf16(scr_mu, goal16[n, g])
+            elif masked:
                 _masked_row(fr, goal[n, g], mask_h[n, g], mask_i[n, g], mask_o[n, g], nb)

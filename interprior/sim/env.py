@@ -65,6 +65,7 @@ class EnvConfig:
     seed: int = 0
     hand_fingertips: dict[str, tuple[str, ...]] | None = None  # hand -> (thumb tip, other tips...) body names
     compile: bool = False  # torch.compile the observation/goal kernel (see _maybe_compile)
+    goal_dtype: str = "float32"  # obs["goal"] / obs["goal_full"] dtype: float32 | bfloat16 (goals.TOKEN_DTYPES)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -78,13 +79,15 @@ SMPLX_FINGERTIPS = {"L": ("L_Thumb3", "L_Index3", "L_Middle3", "L_Ring3", "L_Pin
 
 
 def observation_and_goals(state: HoiState, goal_state: HoiState, mask_human, mask_interaction, mask_object,
-                          offsets: torch.Tensor, task: str, goal_index: torch.Tensor | None = None, fused: bool = False):
+                          offsets: torch.Tensor, task: str, goal_index: torch.Tensor | None = None, fused: bool = False,
+                          goal_dtype: torch.dtype | None = None):
     """Pure kernel of one env step's policy input: x_t, masked goals (``task``) and fully revealed goals.
 
     ``goal_state``: world-frame goal states (N, G); or, with ``goal_index`` (N, G) int64, the reference library
     (leading dim F frames) whose frames ``goal_index`` are the goals (no gathered copy on the fused path).
     ``fused``: one-pass numba kernels where they apply (CPU float32, :mod:`interprior.sim._fused_numba`, tested
-    equal to the torch kernels); else the torch reference kernels.
+    equal to the torch kernels); else the torch reference kernels.  ``goal_dtype``: the tokens' dtype (None: the
+    states'; ``torch.bfloat16``: the float32 tokens rounded, :func:`interprior.sim.goals.library_goal_tokens`).
     Returns ({"obs": (N, Dx), "goal": (N, G, F), "goal_full": (N, G, F)}, (goal residual dict, task masks)).
     """
     x = observation_vector(state, fused)
@@ -94,7 +97,7 @@ def observation_and_goals(state: HoiState, goal_state: HoiState, mask_human, mas
     base = G.GoalMasks(mask_human, mask_interaction, mask_object)
     contact_goal = goal_state.contact[goal_index[:, -1]] > 0.5 if task == "contact" else None
     masks = G.task_masks(task, base, contact_goal)
-    goal, full, res = G.library_goal_tokens(state, goal_state, goal_index, masks, offsets, fused)
+    goal, full, res = G.library_goal_tokens(state, goal_state, goal_index, masks, offsets, fused, goal_dtype)
     return {"obs": x, "goal": goal, "goal_full": full}, (res, masks)
 
 
@@ -184,12 +187,14 @@ class HoiVecEnv:
                 sdf, gidx = (scene.sdf, None) if self.variant is None else (scene.variants.sdf, self.variant)
                 self._fused_read = FusedStateReader(read, m.body_rootid[read], scene.num_bodies, m.nbody,
                                                     m.nsensordata, scene.contact_adr, sdf, gidx)
-        self._kernel = _maybe_compile(observation_and_goals, cfg.compile)
+        self._kernel = functools.partial(_maybe_compile(observation_and_goals, cfg.compile),
+                                         goal_dtype=G.token_dtype(cfg.goal_dtype))
 
     # ------------------------------------------------------------------------------------------- spaces
     @property
     def single_observation_space(self):
-        """gymnasium ``Dict`` space of one env's observation (obs (Dx,), goal / goal_full (G, F))."""
+        """gymnasium ``Dict`` space of one env's observation (obs (Dx,), goal / goal_full (G, F)); float32 boxes
+        (bfloat16 tokens, ``EnvConfig.goal_dtype``, have no numpy dtype: their values are float32-representable)."""
         from gymnasium import spaces
 
         b, g = self.scene.num_bodies, len(self.cfg.short_offsets) + 1
@@ -335,6 +340,7 @@ class HoiVecEnv:
             rew = RW.expert_reward(tr["track"], r_energy, r_hand, term["any"], self.cfg.w_ter)
         elif kind == "post_training":
             res, masks = self._goal_enc
+            res = {k: v.float() for k, v in res.items()}  # bfloat16 tokens (goal_dtype): sum in float32
             dist = G.masked_goal_distance(G.encode_residual(res, masks, G.goal_offsets(self.L, self.cfg.short_offsets)))
             r_goal = RW.sparse_goal_reward(dist, self.cfg.goal_threshold, self.cfg.r_succ)
             parts["goal"] = r_goal

@@ -262,23 +262,43 @@ def token_residual(full: torch.Tensor, num_bodies: int) -> dict[str, torch.Tenso
             "interaction": full[..., 12 * b + 12:17 * b + 12].unflatten(-1, (b, INTERACTION_FEATURES))}
 
 
+#: Goal token dtypes (``EnvConfig.goal_dtype``): float32, or bfloat16 (half the bytes; see :func:`library_goal_tokens`).
+TOKEN_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+
+
+def token_dtype(name: str | torch.dtype) -> torch.dtype:
+    """The torch dtype of a goal-token dtype name in :data:`TOKEN_DTYPES` (or a dtype listed there)."""
+    if isinstance(name, torch.dtype) and name in TOKEN_DTYPES.values():
+        return name
+    if name not in TOKEN_DTYPES:
+        raise ValueError(f"goal token dtype must be one of {tuple(TOKEN_DTYPES)}, got {name!r}")
+    return TOKEN_DTYPES[name]
+
+
 def library_goal_tokens(current: HoiState, library: HoiState, index: torch.Tensor, masks: GoalMasks,
-                        offsets: torch.Tensor, fused: bool = True):
+                        offsets: torch.Tensor, fused: bool = True, dtype: torch.dtype | None = None):
     """Goal tokens of the reference frames ``index`` (N, G) int64 of ``library`` (world-frame states, leading dim
     F frames) relative to ``current`` (N,): ``(goal, full, residual)`` with goal / full (N, G, 19 B + 14) masked by
     ``masks`` / fully revealed (:func:`goal_tokens`) and ``residual`` the :func:`goal_residual` dict (views into
-    ``full`` on the fused path).  ``offsets`` (N, G) frames.
+    ``full`` on the fused path, in the tokens' dtype).  ``offsets`` (N, G) frames.
 
+    ``dtype``: the tokens' dtype; None = the states' (float32 on the fused path), ``torch.bfloat16`` = the float32
+    tokens rounded to nearest even (``.to(torch.bfloat16)`` of them, bit for bit on the fused path; half the bytes
+    to write, the memory traffic that bounds this kernel at large N).
     ``fused`` (default) runs the one-pass numba kernel where it applies (numba installed, float32 CPU tensors
-    without grad); else gathers ``library.index(index)`` and runs the torch kernels (the reference).  On the fused
-    path with every mask bit revealed (task ``full``) ``goal`` *is* ``full`` (one tensor, written once).
+    without grad, float32 or bfloat16 tokens); else gathers ``library.index(index)`` and runs the torch kernels (the
+    reference).  On the fused path with every mask bit revealed (task ``full``) ``goal`` *is* ``full`` (one tensor,
+    written once).
     """
-    k = fused_kernels() if fused else None
+    k = fused_kernels() if fused and dtype in (None, torch.float32, torch.bfloat16) else None
     cur = state_arrays(current) if k is not None else None
     lib = state_arrays(library) if cur is not None else None
     if lib is None or index.device.type != "cpu":
         res = goal_residual(library.index(index), current)
         goal, full = goal_tokens(res, masks, offsets)
+        if dtype is not None and dtype != full.dtype:
+            goal, full = goal.to(dtype), full.to(dtype)
+            res = token_residual(full, res["human"].shape[-2])
         return goal, full, res
     n, g = index.shape
     nb, frames = cur[0].shape[1], lib[0].shape[0]
@@ -290,12 +310,19 @@ def library_goal_tokens(current: HoiState, library: HoiState, index: torch.Tenso
                          f"index {(n, g)}; masks human/interaction/object and offsets have shapes {shapes}")
     # every bit revealed (task "full", the expert's input): the masked tokens are the full ones, written once
     revealed = bool(masks.human.all()) and bool(masks.interaction.all()) and bool(masks.object.all())
-    full = torch.empty(n, g, 19 * nb + 14, dtype=torch.float32)
+    half = dtype == torch.bfloat16
+    full = torch.empty(n, g, 19 * nb + 14, dtype=torch.bfloat16 if half else torch.float32)
     goal = full if revealed else torch.empty_like(full)
     as_np = lambda t, dt: np.ascontiguousarray(t.numpy(), dtype=dt)  # noqa: E731
+    if half:  # bfloat16 bits through uint16 views; the float32 outputs are unused
+        f32, b16 = np.empty((0, 0, 0), np.float32), (goal.view(torch.uint16).numpy(), full.view(torch.uint16).numpy())
+        outs = (f32, f32, *b16)
+    else:
+        u16 = np.empty((0, 0, 0), np.uint16)
+        outs = (goal.numpy(), full.numpy(), u16, u16)
     k.goal_kernel(*cur, *lib, as_np(index, np.int64), as_np(masks.human, np.bool_),
                   as_np(masks.interaction, np.bool_), as_np(masks.object, np.bool_), as_np(offsets, np.int64),
-                  goal.numpy(), full.numpy(), not revealed)
+                  *outs, not revealed, half)
     return goal, full, token_residual(full, nb)
 
 
