@@ -18,6 +18,7 @@ from interprior.reference.schema import (
     ContactTrack,
     Embodiment,
     HumanTrack,
+    ObjectTrack,
     Sequence,
     SequenceMeta,
     object_from_poses,
@@ -153,24 +154,34 @@ def make_sequence(
     betas: np.ndarray | None = None,
     contact: ContactTrack | None = None,
     dof_pos: np.ndarray | None = None,
+    pos_shift: np.ndarray | None = None,
 ) -> Sequence:
     """One canonical sequence at ``meta.fps`` from humanoid world poses (T, 52, 3) m / (T, 52, 4) wxyz and the
-    object's canonical pose (T, 3) m / (T, 4) wxyz; SMPL parameters are kept as given (T, J, 3) / (T, 3) / (S,)."""
+    object's canonical pose (T, 3) m / (T, 4) wxyz; SMPL parameters are kept as given (T, J, 3) / (T, 3) / (S,).
+    ``pos_shift`` (3,) m is added to ``body_pos`` (float64) before it is rounded to float32 (the floor shift, folded
+    into that pass; the object pose and SMPL parameters are passed already shifted)."""
     if body_pos.shape[1:] != (NUM_BODIES, 3) or body_quat.shape[1:] != (NUM_BODIES, 4):
         raise ValueError(f"expected (T, {NUM_BODIES}, 3/4) body arrays, got {body_pos.shape} {body_quat.shape}")
     fps = float(meta.fps)
     meta.embodiment = EMBODIMENT
     # Same definition as schema.human_from_poses (unit, sign-continuous quaternions; backward differences, frame 0
     # copies frame 1), computed in float32 — the stored precision — which makes conversion ~2.5x faster.
-    pos32 = np.ascontiguousarray(body_pos, dtype=np.float32)
     fast = R._numba_kernels() if np.size(body_quat) >= 4096 else None
+    k = _kernels() if fast is not None else None
+    if k is not None:  # float32 positions (+ shift) and their velocity in one pass: the same bits
+        pos32, lin32 = k.positions_f32(body_pos, fps, pos_shift)
+    else:
+        if pos_shift is not None:
+            body_pos = np.asarray(body_pos, dtype=np.float64) + np.asarray(pos_shift, dtype=np.float64)
+        pos32 = np.ascontiguousarray(body_pos, dtype=np.float32)
+        lin32 = R.linear_velocity(pos32, fps) if fast is None else fast.linear_velocity(pos32, fps)
     if fast is not None and np.asarray(body_quat).dtype == np.float64:  # one pass, no float32 copy first
         quat32 = fast.normalize_continuous_f32(body_quat)
     else:
         quat32 = unit_continuous(np.asarray(body_quat, dtype=np.float32))
     human = HumanTrack(
         root_pos=pos32[:, 0].copy(), root_quat=quat32[:, 0].copy(), body_pos=pos32, body_quat=quat32,
-        body_lin_vel=R.linear_velocity(pos32, fps) if fast is None else fast.linear_velocity(pos32, fps),
+        body_lin_vel=lin32,
         body_ang_vel=_angular_velocity(quat32, fps),
         dof_pos=None if not STORE_DOF_POS else np.asarray(
             hinge_angles(body_quat) if dof_pos is None else dof_pos, dtype=np.float32),
@@ -182,6 +193,25 @@ def make_sequence(
         sequence_id=sequence_id,
         meta=meta,
         human=human,
-        object=object_from_poses(obj_pos, obj_quat, fps),
+        object=object_track(obj_pos, obj_quat, fps),
         contact=contact,
     )
+
+
+def object_track(pos: np.ndarray, quat: np.ndarray, fps: float) -> ObjectTrack:
+    """``schema.object_from_poses`` of world poses ``pos`` (T, 3) m / ``quat`` (T, 4) wxyz: tracks shorter than
+    1024 frames (where that function runs numpy: ~40 small calls, 0.1-0.2 ms) through the compiled twin
+    ``_assemble_numba.object_track`` (the same bits)."""
+    T = np.shape(pos)[0]
+    k = _kernels() if 2 <= T < 1024 and np.shape(quat) == (T, 4) else None
+    if k is None:
+        return object_from_poses(pos, quat, fps)
+    p32, q32, lin, ang = k.object_track(pos, quat, fps)
+    return ObjectTrack(pos=p32, quat=q32, lin_vel=lin, ang_vel=ang)
+
+
+def _kernels():
+    """:mod:`interprior.datasets._assemble_numba`, or None where numba is not installed (numpy path)."""
+    from interprior._numba import optional_module
+
+    return optional_module("interprior.datasets._assemble_numba", honour_env=False)

@@ -73,11 +73,12 @@ def smpl_sequence(
         Gh, dh = heading_transform(bodies.body_quat[0, 0], bodies.body_pos[0, 0] + d2)
         G2, d2 = Gh, Gh @ d2 + dh
         extra["heading_canonicalized"] = 1
+    shift = None
     if np.array_equal(G2, np.eye(3)) and not np.any(d2):  # nothing to move (floor already at 0)
         body_pos, body_quat, pose_f, trans_f = bodies.body_pos, bodies.body_quat, pose_w, trans_w
     elif np.array_equal(G2, np.eye(3)):  # the floor shift alone: positions and transl move, nothing rotates
         body_pos, body_quat = bodies.body_pos, bodies.body_quat
-        body_pos += d2  # in place: the FK output is ours (same bits as body_pos + d2, no 4 MB copy)
+        shift = d2  # added to the body positions by make_sequence as it rounds them to float32 (same bits)
         pos_o = pos_o + d2
         pose_f, trans_f = pose_w, trans_w + d2  # no round trip of the root rotation
     else:
@@ -90,5 +91,5 @@ def smpl_sequence(
     hand_mean = bm.hand_mean()
     flat = hand_mean is None or not np.any(hand_mean)  # else the model adds a mean hand: use the body rotations
     return make_sequence(sequence_id, meta, body_pos, body_quat, pos_o, quat_o,
-                         smpl_pose=pose_f, smpl_trans=trans_f, betas=betas,
+                         smpl_pose=pose_f, smpl_trans=trans_f, betas=betas, pos_shift=shift,
                          dof_pos=hinge_angles_from_smpl(pose_f, model_type, np.float32) if flat else None)

@@ -133,3 +133,92 @@ def test_compiled_hinge_kernel_refuses_out_of_range_joints():
         K.smpl_to_euler_xyz(np.zeros((3, 22, 3)), np.arange(1, 52))
     with pytest.raises(ValueError):
         K.smpl_to_euler_xyz(np.zeros((3, 52)), np.arange(1, 52))
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _quat_tracks(g, T: int) -> list[np.ndarray]:
+    """Quaternion tracks (T, 4) wxyz of the kinds converters see: random, smooth with sign flips, static (delta
+    rotations below the 1e-7 small-angle branch), unnormalised with a zero row."""
+    smooth = R.axis_angle_to_quat(np.cumsum(g.normal(scale=0.05, size=(T, 3)), axis=0))
+    smooth = smooth * np.where(g.random((T, 1)) < 0.3, -1.0, 1.0)
+    static = np.tile(R.quat_normalize(g.normal(size=4)), (T, 1)) + g.normal(scale=1e-10, size=(T, 4))
+    static[::3] *= -1.0
+    raw = g.normal(size=(T, 4)) * 3.0
+    raw[T // 2] = 0.0
+    return [R.quat_normalize(g.normal(size=(T, 4))), smooth, static, raw]
+
+
+def test_compiled_object_track_gives_object_from_poses_bits():
+    """``assemble.object_track`` (compiled below 1024 frames) = ``schema.object_from_poses`` byte for byte, and the
+    velocities are the hand-computed ones for a constant-rate turn about z and a constant-velocity slide."""
+    from interprior.datasets._assemble_numba import object_track as compiled
+    from interprior.datasets.assemble import object_track
+
+    from interprior.reference.schema import object_from_poses
+
+    g = np.random.default_rng(11)
+    for T in (2, 3, 150, 1023):
+        pos = g.normal(size=(T, 3))
+        for quat in _quat_tracks(g, T):
+            ref = object_from_poses(pos, quat, 30.0)
+            got = compiled(pos, quat, 30.0)
+            for a, b in zip((ref.pos, ref.quat, ref.lin_vel, ref.ang_vel), got, strict=True):
+                assert _same_bits(a, b)
+            via = object_track(pos.astype(np.float32), quat, 30.0)  # float32 input: converted as the numpy path
+            ref32 = object_from_poses(pos.astype(np.float32), quat, 30.0)
+            assert _same_bits(via.ang_vel, ref32.ang_vel) and _same_bits(via.pos, ref32.pos)
+    T, w = 90, 1.5  # rad/s about +z, 0.2 m/s along x
+    t = np.arange(T) / 30.0
+    quat = R.axis_angle_to_quat(np.stack([0 * t, 0 * t, w * t], axis=-1))
+    pos = np.stack([0.2 * t, 0 * t, 0 * t + 1.0], axis=-1)
+    tr = object_track(pos, quat, 30.0)
+    np.testing.assert_allclose(tr.ang_vel, np.tile([0.0, 0.0, w], (T, 1)), atol=1e-5)
+    np.testing.assert_allclose(tr.lin_vel, np.tile([0.2, 0.0, 0.0], (T, 1)), atol=1e-5)
+    assert object_track(pos[:1], quat[:1], 30.0).ang_vel.shape == (1, 3)  # one frame: the numpy path
+
+
+def test_compiled_rotate_offset_and_positions_give_the_numpy_bits():
+    from interprior.datasets import _assemble_numba as K
+
+    from interprior.geometry import _rotations_numba as RK
+
+    g = np.random.default_rng(12)
+    pos, quat, c = g.normal(size=(200, 3)), R.quat_normalize(g.normal(size=(200, 4))), g.normal(size=3)
+    assert _same_bits(K.rotate_offset(pos, quat, c), pos + R.quat_rotate(quat, np.broadcast_to(c, pos.shape)))
+    quarter = R.axis_angle_to_quat(np.array([[0.0, 0.0, np.pi / 2]]))  # 90 deg about z: +x -> +y
+    np.testing.assert_allclose(K.rotate_offset(np.zeros((1, 3)), quarter, np.array([1.0, 0, 0])), [[0, 1, 0]],
+                               atol=1e-15)
+    p = g.normal(size=(120, 52, 3))
+    p[0, 0, :2] = -0.0  # numpy's p + [0, 0, dz] turns -0.0 into +0.0 in x and y: so must the kernel
+    d = np.array([0.0, 0.0, -0.123])
+    shifted = p.copy()
+    shifted += d
+    ref32 = shifted.astype(np.float32)
+    got32, vel = K.positions_f32(p, 30.0, d)
+    assert _same_bits(got32, ref32) and _same_bits(vel, RK.linear_velocity(ref32, 30.0))
+    assert not np.signbit(got32[0, 0, :2]).any()
+    got32, vel = K.positions_f32(p, 30.0)  # no shift: -0.0 stays
+    assert _same_bits(got32, p.astype(np.float32)) and np.signbit(got32[0, 0, :2]).all()
+    np.testing.assert_allclose(vel[5], (got32[5] - got32[4]) * 30.0, rtol=1e-6)
+    assert _same_bits(K.positions_f32(p[:1], 30.0)[1], np.zeros((1, 52, 3), np.float32))
+
+
+def test_make_sequence_folds_the_position_shift_into_the_float32_pass():
+    from interprior.datasets.assemble import make_sequence
+
+    from interprior.reference.schema import SequenceMeta
+
+    g = np.random.default_rng(13)
+    for T in (5, 150):  # 5 frames: the numpy path; 150: the compiled one
+        bp = g.normal(size=(T, 52, 3))
+        bq = R.quat_normalize(g.normal(size=(T, 52, 4)))
+        op, oq = g.normal(size=(T, 3)), R.quat_normalize(g.normal(size=(T, 4)))
+        d = np.array([0.0, 0.0, 0.37])
+        a = make_sequence("a", SequenceMeta(dataset="x"), bp + d, bq, op, oq)
+        b = make_sequence("b", SequenceMeta(dataset="x"), bp, bq, op, oq, pos_shift=d)
+        for f in ("root_pos", "body_pos", "body_lin_vel", "body_quat", "body_ang_vel", "dof_pos"):
+            assert _same_bits(getattr(a.human, f), getattr(b.human, f)), f
+        np.testing.assert_allclose(b.human.body_pos[:, :, 2], (bp[:, :, 2] + 0.37).astype(np.float32), rtol=0)
