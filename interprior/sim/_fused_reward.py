@@ -135,3 +135,43 @@ def termination_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
             missing |= want and not have
         out[4, n] = _F1 if missing else _F0
         out[5, n] = _F1 if any_ref else _F0
+
+
+_HAND_SIG = "void(float32[:, :, :], int64[:, ::1], int64[:, :], float32[:, :], float32, float32, float32[::1])"
+_EPS_TIP = np.float32(1e-6)
+
+
+@numba.njit(_HAND_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
+def hand_kernel(bv, tips, frames, labels, w_max, sigma, out):  # pragma: no cover - compiled
+    """The hand reward of :func:`interprior.sim.rewards.library_hand_reward` into ``out`` (N,) float32.
+
+    ``bv`` (N, B, 3) body->object vectors (m, any strides); ``tips`` (H, T) body indices of each hand's fingertips,
+    thumb first; ``frames`` (N, K) library frames whose ``labels`` (F, B) mark a hand active (any of its tips > 0);
+    ``w_max``, ``sigma`` (m) as :func:`interprior.sim.rewards.hand_reward`, whose torch expression order this
+    follows (bearing ``u = -v / max(|v|, 1e-6)``, ``e_h = 1 - mean_j (1 - u_T . u_j) / 2``,
+    ``r_h = exp(-w_max exp(-|v_T| / sigma) [active] e_h)``, product over hands)."""
+    n_env, nh, nt, nk = bv.shape[0], tips.shape[0], tips.shape[1], frames.shape[1]
+    fs = np.float32(nt - 1)
+    for n in range(n_env):
+        r = _F1
+        for h in range(nh):
+            active = False
+            for k in range(nk):
+                f = frames[n, k]
+                for j in range(nt):
+                    active |= labels[f, tips[h, j]] > _F0
+            t = tips[h, 0]
+            x, y, z = bv[n, t, 0], bv[n, t, 1], bv[n, t, 2]
+            dt = math.sqrt(x * x + y * y + z * z)
+            d = max(dt, _EPS_TIP)
+            ux, uy, uz = -x / d, -y / d, -z / d
+            s = _F0
+            for j in range(1, nt):
+                b = tips[h, j]
+                x, y, z = bv[n, b, 0], bv[n, b, 1], bv[n, b, 2]
+                d = max(math.sqrt(x * x + y * y + z * z), _EPS_TIP)
+                s += (_F1 - (ux * (-x / d) + uy * (-y / d) + uz * (-z / d))) / _F2
+            e_h = _F1 - s / fs
+            w_h = w_max * math.exp(-dt / sigma) * (_F1 if active else _F0)
+            r *= math.exp(-w_h * e_h)
+        out[n] = r

@@ -150,7 +150,6 @@ class HoiVecEnv:
         tips = cfg.hand_fingertips if cfg.hand_fingertips is not None else (
             SMPLX_FINGERTIPS if all(t in names for v in SMPLX_FINGERTIPS.values() for t in v) else {})
         self.tip_idx = torch.tensor([[names.index(t) for t in v] for v in tips.values()], dtype=torch.long) if tips else None
-        self.hand_of_tips = [[names.index(t) for t in v] for v in tips.values()]
         self.torso_idx = next((i for i, b in enumerate(names) if b.lower() in ("torso", "torso_link", "chest")), 0)
         self.seq = torch.zeros(n, dtype=torch.long)
         self.t = torch.zeros(n, dtype=torch.long)
@@ -283,7 +282,7 @@ class HoiVecEnv:
         offsets, index = self._goal_frames()
         obs, self._goal_enc = self._kernel(state, self.lib.state, self.masks.human, self.masks.interaction,
                                            self.masks.object, offsets, self.cfg.task, goal_index=index)
-        self._goal_labels = self.lib.labels[index]
+        self._goal_index = index  # (N, G) library frames of this step's goals (the hand reward reads their labels)
         return obs
 
     def _observe_reset(self, state: HoiState, obs: dict[str, torch.Tensor], ids: torch.Tensor) -> dict:
@@ -319,11 +318,10 @@ class HoiVecEnv:
     def _hand_reward(self, state: HoiState) -> torch.Tensor:
         if self.tip_idx is None:
             return torch.ones(self.num_envs)
-        vec = state.body_obj_vec[:, self.tip_idx]  # (N, H, 5, 3)
-        # a hand is "about to interact" if any of its bodies is labelled in contact within the short horizon
-        labels = self._goal_labels[:, : len(self.cfg.short_offsets)]  # set by _observe for this step
-        hand_lab = torch.stack([labels[:, :, idx].amax(dim=(-1, -2)) for idx in self.hand_of_tips], dim=-1)
-        return RW.hand_reward(vec[:, :, 0], vec[:, :, 1:], hand_lab > 0)
+        # a hand is "about to interact" if any of its tips is labelled in contact at the short-horizon goal frames
+        # (set by _observe for this step), read from the library in place
+        short = self._goal_index[:, : len(self.cfg.short_offsets)]
+        return RW.library_hand_reward(state.body_obj_vec, self.tip_idx, short, self.lib.labels)
 
     def _rewards(self, state: HoiState, ctrl_torque, qvel) -> tuple[torch.Tensor, dict, dict]:
         # each env's reference frame in the library, read in place by the fused reward kernels (no gathered copy)

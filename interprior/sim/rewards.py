@@ -166,6 +166,46 @@ def hand_reward(thumb_vec: torch.Tensor, finger_vec: torch.Tensor, active: torch
     return torch.exp(-w_h * e_h).prod(-1)
 
 
+def library_hand_reward(body_obj_vec: torch.Tensor, tips: torch.Tensor, frames: torch.Tensor, labels: torch.Tensor,
+                        w_max: float = 5.0, sigma: float = 0.1, fused: bool = True) -> torch.Tensor:
+    """:func:`hand_reward` of each hand's fingertips, a hand active where the reference labels any of its tips in
+    contact at any of the library frames ``frames`` -> (N,).
+
+    Args:
+      body_obj_vec: (N, B, 3) m, body -> nearest object surface point (world frame).
+      tips: (H, T) int64 body indices of each hand's fingertips, thumb first.
+      frames: (N, K) int64 reference-library frames (the short-horizon goal frames).
+      labels: (F, B) reference contact labels of the library in {-1, 0, 1}.
+    ``fused``: one numba pass (:func:`interprior.sim._fused_reward.hand_kernel`, no gathered (N, K, H, T) labels)
+    where it applies (float32 CPU tensors without grad, numba); else, and as the reference, the torch code.
+    """
+    from interprior.sim.observations import fused_kernels
+
+    ok = (fused and fused_kernels() is not None and body_obj_vec.dtype == labels.dtype == torch.float32
+          and not body_obj_vec.requires_grad and body_obj_vec.device.type == labels.device.type == "cpu"
+          and frames.device.type == "cpu" and body_obj_vec.ndim == 3 and frames.ndim == 2)
+    if ok:
+        from interprior.sim import _fused_reward as RK
+
+        n, f = body_obj_vec.shape[0], labels.shape[0]
+        if frames.shape[0] != n or labels.shape[1] != body_obj_vec.shape[1]:
+            raise ValueError(f"library_hand_reward: body_obj_vec {tuple(body_obj_vec.shape)}, frames "
+                             f"{tuple(frames.shape)}, labels {tuple(labels.shape)}")
+        # the kernel does not bounds-check
+        if frames.numel() and (int(frames.min()) < 0 or int(frames.max()) >= f):
+            raise IndexError(f"library_hand_reward: frame index out of range [0, {f})")
+        if tips.numel() and (int(tips.min()) < 0 or int(tips.max()) >= labels.shape[1]):
+            raise IndexError(f"library_hand_reward: tip body index out of range [0, {labels.shape[1]})")
+        out = torch.empty(n, dtype=torch.float32)
+        RK.hand_kernel(body_obj_vec.numpy(), np.ascontiguousarray(tips.numpy(), dtype=np.int64),
+                       frames.numpy().astype(np.int64, copy=False), labels.numpy(), np.float32(w_max),
+                       np.float32(sigma), out.numpy())
+        return out
+    vec = body_obj_vec[:, tips]  # (N, H, T, 3)
+    active = labels[frames[:, :, None, None], tips].amax(dim=(1, 3)) > 0  # (N, K, H, T) -> (N, H)
+    return hand_reward(vec[:, :, 0], vec[:, :, 1:], active, w_max, sigma)
+
+
 def termination_penalty(terminated: torch.Tensor, weight: float = 30.0) -> torch.Tensor:
     """``r_ter = -w_ter * c_ter``: terminated (N,) bool -> (N,)."""
     return -weight * terminated.to(torch.float32)
