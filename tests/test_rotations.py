@@ -142,6 +142,32 @@ def test_compiled_quat_mul_equals_numpy_path():
                                                                       torch.from_numpy(q)).numpy(), atol=1e-6)
 
 
+def test_compiled_matrix_to_quat_gives_the_numpy_bits():
+    """Stacks of >= 4096 values go through one compiled pass: byte for byte the numpy path (run on chunks below
+    the threshold), for rotations near identity and near 180 deg about each axis (each candidate branch), float32,
+    non-rotations and NaN rows; and scipy's quaternion up to sign."""
+    pytest.importorskip("numba")
+    g = np.random.default_rng(8)
+    flips = np.stack([np.diag(d) for d in ([1.0, 1, 1], [1.0, -1, -1], [-1.0, 1, -1], [-1.0, -1, 1])])
+    cases = [Rotation.random(3000, random_state=2).as_matrix(), R.axis_angle_to_matrix(g.normal(scale=1e-6,
+             size=(3000, 3))), np.tile(flips, (800, 1, 1)) @ R.axis_angle_to_matrix(g.normal(scale=1e-3,
+             size=(3200, 3))), g.normal(size=(3000, 3, 3))]  # fmt: skip
+    cases += [cases[0].astype(np.float32), cases[2][:, None].repeat(2, axis=1)]
+    nan = cases[2].copy()
+    nan[::7, 1, 1] = np.nan
+    cases.append(nan)
+    for m in cases:
+        flat = m.reshape(-1, 3, 3)
+        ref = np.concatenate([R.matrix_to_quat(flat[i:i + 400]) for i in range(0, len(flat), 400)])
+        got = R.matrix_to_quat(m)
+        assert got.dtype == m.dtype and got.shape == m.shape[:-2] + (4,)
+        assert got.reshape(-1, 4).tobytes() == ref.tobytes()
+    q = R.matrix_to_quat(cases[0])
+    ref = R.quat_standardize(R.xyzw_to_wxyz(Rotation.from_matrix(cases[0]).as_quat()))
+    np.testing.assert_allclose(q, ref, atol=1e-12)
+    assert np.all(q[:, 0] >= 0)
+
+
 def test_compiled_unit_continuous_equals_numpy_path():
     """Normalise + hemisphere continuity in one compiled pass = ``_continuous(quat_normalize(q))``: scaled,
     sign-flipped tracks and a zero quaternion."""

@@ -340,3 +340,52 @@ def normalize_continuous_f32(q: np.ndarray) -> np.ndarray:
     out = np.empty(flat.shape, dtype=np.float32)
     normalize_continuous_f32_kernel(flat, out)
     return out.reshape(q.shape)
+
+
+# ------------------------------------------------------------------------------------ matrices -> quaternions
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def matrix_to_quat_kernel(m, one, out):  # pragma: no cover - compiled
+    """``rotations.matrix_to_quat`` of rotation matrices ``m`` (N, 3, 3) into ``out`` (N, 4) wxyz, in ``m``'s dtype
+    (``one`` = 1 of that dtype): the candidate of the largest of the four diagonal terms (the first on ties; a NaN
+    term wins, as ``np.argmax``), normalised (norms <= 1e-8 left alone) and put in the hemisphere w >= 0, with
+    every sum in the numpy expression's order."""
+    for i in range(m.shape[0]):
+        m00, m01, m02 = m[i, 0, 0], m[i, 0, 1], m[i, 0, 2]
+        m10, m11, m12 = m[i, 1, 0], m[i, 1, 1], m[i, 1, 2]
+        m20, m21, m22 = m[i, 2, 0], m[i, 2, 1], m[i, 2, 2]
+        tr = m00 + m11 + m22
+        d0 = one + tr
+        d1 = one + m00 - m11 - m22
+        d2 = one - m00 + m11 - m22
+        d3 = one - m00 - m11 + m22
+        best, bv = 0, d0
+        for k, dk in ((1, d1), (2, d2), (3, d3)):
+            if math.isnan(bv):
+                break
+            if dk > bv or math.isnan(dk):
+                best, bv = k, dk
+        if best == 0:
+            w, x, y, z = d0, m21 - m12, m02 - m20, m10 - m01
+        elif best == 1:
+            w, x, y, z = m21 - m12, d1, m01 + m10, m02 + m20
+        elif best == 2:
+            w, x, y, z = m02 - m20, m01 + m10, d2, m12 + m21
+        else:
+            w, x, y, z = m10 - m01, m02 + m20, m12 + m21, d3
+        n = np.sqrt(w * w + x * x + y * y + z * z)
+        if n > 1e-8:
+            w, x, y, z = w / n, x / n, y / n, z / n
+        if w < 0:
+            w, x, y, z = -w, -x, -y, -z
+        out[i, 0] = w
+        out[i, 1] = x
+        out[i, 2] = y
+        out[i, 3] = z
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """``rotations.matrix_to_quat`` for a float32/float64 numpy array (..., 3, 3) in one pass; the same bits."""
+    flat = np.ascontiguousarray(m.reshape(-1, 3, 3))
+    out = np.empty((flat.shape[0], 4), dtype=flat.dtype)
+    matrix_to_quat_kernel(flat, flat.dtype.type(1), out)
+    return out.reshape(m.shape[:-2] + (4,))

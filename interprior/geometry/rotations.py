@@ -246,6 +246,10 @@ def matrix_to_quat(m: Array) -> Array:
     m = _as_float(m)
     if tuple(m.shape[-2:]) != (3, 3):
         raise ValueError(f"matrix: expected trailing shape (3, 3), got {tuple(m.shape)}")
+    if isinstance(m, np.ndarray) and m.dtype in (np.float32, np.float64) and m.size >= 4096:
+        fast = _numba_kernels()
+        if fast is not None:  # long numpy stacks: one compiled pass (the same bits), no candidate temporaries
+            return fast.matrix_to_quat(m)
     xp = _ns(m)
     m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
     m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
