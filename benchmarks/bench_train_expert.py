@@ -8,7 +8,9 @@ humanoid on the conversion itself), then the expert trains for ``--minutes`` (de
 
 * episode length (control steps) and r_track per step of the untrained, the trained and the zero-action policy on
   one 192-step rollout under training conditions (RSI noise, impulses, dynamics randomisation, the same exploration
-  noise for all three): the acceptance rows;
+  noise for all three): the acceptance rows; also r_track per step at equal time since each episode's start
+  (its first 20 steps: a policy that survives into the harder frames is not penalised for them) and summed over an
+  episode, and the same rows with the deterministic mean action;
 * the training log's first iteration vs its last 10 % (biased: the first iteration only sees short episodes);
 * full-reference evaluation (no noise, deterministic actions): success rate, tracked frames, E_h, E_o;
 * throughput: env-steps/s over the whole iteration, collection-only env-steps/s, PPO update seconds (the load
@@ -26,6 +28,7 @@ uses residual actions, lr 5e-5, 2 epochs and a learned std starting at 0.3 (docs
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import time
@@ -75,35 +78,51 @@ def retarget_fixture(human_corpus: Path, out: Path) -> Path:
     return out
 
 
-def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = False) -> dict:
-    """Episode length (control steps) and r_track per step of ``actor`` under training conditions (RSI noise,
-    impulses, dynamics randomisation, the run's initial exploration std ``cfg.ppo.init_std`` for every policy, so a
-    learned std does not count as progress), measured the same way for every policy:
-    ``cfg.num_envs`` fresh envs stepped ``steps`` times, lengths of the episodes that ended.  ``zero``: the
-    zero-action policy (residual mode: PD on the reference alone)."""
+def rollout_stats(cfg, actor, steps: int = 192, seed: int = 123, zero: bool = False, noise: float | None = None,
+                  horizon: int = 20) -> dict:
+    """Episode length (control steps) and r_track of ``actor`` under training conditions (RSI noise, impulses,
+    dynamics randomisation), measured the same way for every policy: ``cfg.num_envs`` fresh envs stepped ``steps``
+    times, lengths of the episodes that ended.  ``noise``: the action std added to every policy's mean (default the
+    run's initial exploration std ``cfg.ppo.init_std``, so a learned std does not count as progress; 0 = the
+    deterministic mean).  ``zero``: the zero-action policy (residual mode: PD on the reference alone).
+
+    ``track_matched`` is r_track per step at equal time since the episode's start: the mean over the first
+    ``horizon`` steps of an episode of the per-step mean over the envs still running at that step, so a policy that
+    survives into the harder frames is not penalised for them (the plain ``track`` mean over all steps is)."""
     import torch
     from interprior.train.expert import build_expert_env
 
+    std = cfg.ppo.init_std if noise is None else noise
     _, venv, _ = build_expert_env(cfg, cfg.num_envs, seed=seed)
     gen = torch.Generator().manual_seed(seed)
     td = venv.get_observations()
     lengths, track, returns = [], [], []
     run, run_track = torch.zeros(venv.num_envs), torch.zeros(venv.num_envs)
+    by_age, age_count = torch.zeros(horizon), torch.zeros(horizon)
     with torch.inference_mode():
         for _ in range(steps):
             mean = torch.zeros(venv.num_envs, venv.num_actions) if zero else actor(td["policy"]).float()
-            a = mean if zero else mean + cfg.ppo.init_std * torch.randn(mean.shape, generator=gen)
+            a = mean if zero or std == 0 else mean + std * torch.randn(mean.shape, generator=gen)
             td, _, dones, extras = venv.step(a)
+            r_track = extras["reward_terms"]["track"].float()
+            early = run < horizon
+            age = run[early].long()
+            by_age.index_add_(0, age, r_track[early])
+            age_count.index_add_(0, age, torch.ones_like(r_track[early]))
             run += 1
             track.append(float(extras["log"]["/reward/track"]))
-            run_track += extras["reward_terms"]["track"].float()
+            run_track += r_track
             done = dones.bool()
             lengths += run[done].tolist()
             returns += run_track[done].tolist()
             run[done], run_track[done] = 0, 0
+    seen = age_count > 0
     return {"episode_length": float(np.mean(lengths)) if lengths else float("nan"), "episodes": len(lengths),
             "track": float(np.nanmean(track)),
-            "track_per_episode": float(np.mean(returns)) if returns else float("nan")}
+            "track_per_episode": float(np.mean(returns)) if returns else float("nan"),
+            "track_matched": float((by_age[seen] / age_count[seen]).mean()), "matched_horizon": horizon,
+            "track_by_age": (by_age / age_count.clamp(min=1)).tolist(), "envs_by_age": age_count.tolist(),
+            "action_std": float(std)}
 
 
 def reevaluate(run_dir: str, shapes: int, console) -> dict:
@@ -130,15 +149,25 @@ def reevaluate(run_dir: str, shapes: int, console) -> dict:
         rc = tr.cfg
         res = {"checkpoint": str(path), "iteration": state.get("iteration"), "shapes": shapes,
                "untrained": rollout_stats(rc, tr.actor.eval()), "trained": rollout_stats(rc, trained),
-               "zero_action": rollout_stats(rc, None, zero=True)}
+               "zero_action": rollout_stats(rc, None, zero=True),
+               "deterministic": {"untrained": rollout_stats(rc, tr.actor.eval(), noise=0.0),
+                                 "trained": rollout_stats(rc, trained, noise=0.0)}}
     table = Table(title=f"{path.name}: same rollout, {shapes} object variants", title_justify="left")
     for c in ("metric", "untrained", "trained", "zero action"):
         table.add_column(c, justify="left" if c == "metric" else "right")
-    for key, name in (("episode_length", "episode length (steps)"), ("track", "r_track per step"),
-                      ("track_per_episode", "r_track summed over an episode")):
-        table.add_row(name, *(f"{res[k][key]:.3f}" for k in ("untrained", "trained", "zero_action")))
+    for key, name in ROLLOUT_ROWS:
+        table.add_row(name + f" (std {rc.ppo.init_std:g})",
+                      *(f"{res[k][key]:.3f}" for k in ("untrained", "trained", "zero_action")))
+    det = res["deterministic"]
+    for key, name in ROLLOUT_ROWS:
+        table.add_row(name + " (mean action)", f"{det['untrained'][key]:.3f}", f"{det['trained'][key]:.3f}", "")
     console.print(table)
     return res
+
+
+ROLLOUT_ROWS = (("episode_length", "episode length (steps)"), ("track", "r_track per step"),
+                ("track_matched", "r_track per step, first 20 steps of an episode"),
+                ("track_per_episode", "r_track summed over an episode"))
 
 
 def main() -> None:
@@ -200,7 +229,8 @@ def main() -> None:
     tr = ExpertTrainer(cfg, console=console)
     tr.save()  # iteration 0 = the untrained policy
     run_cfg = tr.cfg
-    same_untrained = rollout_stats(run_cfg, tr.actor.eval())
+    untrained_actor = copy.deepcopy(tr.actor).eval()
+    same_untrained = rollout_stats(run_cfg, untrained_actor)
     same_zero = rollout_stats(run_cfg, None, zero=True)
     tr.actor.train()
     untrained = evaluate_expert(cfg.out, corpus, out=out / "eval_untrained", render=False, console=console)
@@ -209,6 +239,8 @@ def main() -> None:
     wall = time.perf_counter() - t0
     trained = evaluate_expert(cfg.out, corpus, out=out / "eval_trained", console=console)
     same_trained = rollout_stats(run_cfg, tr.actor.eval())
+    det = {"untrained": rollout_stats(run_cfg, untrained_actor, noise=0.0),
+           "trained": rollout_stats(run_cfg, tr.actor.eval(), noise=0.0)}
     hist = tr.history
     tail = hist[-max(1, len(hist) // 10):]
 
@@ -228,6 +260,7 @@ def main() -> None:
         "train_track_reward": {"untrained": first["track"], "trained": mean(tail, "track")},
         "train_reward": {"untrained": first["reward"], "trained": mean(tail, "reward")},
         "same_conditions": {"untrained": same_untrained, "trained": same_trained, "zero_action": same_zero},
+        "same_conditions_mean_action": det,
         "eval_untrained": untrained["overall"], "eval_trained": trained["overall"],
         "eval_tracked_frames": {"untrained": untrained["per_sequence"][0]["tracked_frames"],
                                 "trained": trained["per_sequence"][0]["tracked_frames"]},
@@ -241,8 +274,12 @@ def main() -> None:
     rows = [("episode length, same rollout for both (steps)", same_untrained["episode_length"],
              same_trained["episode_length"]),
             ("r_track per step, same rollout for both", same_untrained["track"], same_trained["track"]),
+            ("r_track per step, first 20 steps of an episode, same rollout", same_untrained["track_matched"],
+             same_trained["track_matched"]),
             ("r_track summed over an episode, same rollout", same_untrained["track_per_episode"],
              same_trained["track_per_episode"]),
+            *((name + ", same rollout, mean action", det["untrained"][key], det["trained"][key])
+              for key, name in ROLLOUT_ROWS),
             ("episode length (training log: 1st iteration vs last 10 %)", *res["train_episode_length"].values()),
             ("r_track per step (train conditions)", *res["train_track_reward"].values()),
             ("reward per step (train conditions)", *res["train_reward"].values()),
