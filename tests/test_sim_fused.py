@@ -219,8 +219,10 @@ def test_env_step_kernel_fused_equals_torch(task):
     torch.testing.assert_close(d_f, d_t, atol=1e-3, rtol=1e-5)
 
 
-def test_env_observations_fused_equal_torch():
-    """A G1 + box env over a few steps (resets included): its fused observations equal its torch path's."""
+@pytest.mark.parametrize("goal_dtype", ["float32", "bfloat16"])
+def test_env_observations_fused_equal_torch(goal_dtype):
+    """A G1 + box env over a few steps (resets included): its fused observations equal its torch path's (bfloat16
+    tokens: the torch path's float32 tokens rounded, equal within one bfloat16 rounding)."""
     from interprior.sim.control import action_map_for
     from interprior.sim.env import EnvConfig, HoiVecEnv
     from interprior.sim.reset import MotionLibrary
@@ -229,15 +231,18 @@ def test_env_observations_fused_equal_torch():
 
     scene = build_embodiment_scene("g1_39", BoxObject((0.2, 0.2, 0.2)))
     lib = MotionLibrary.from_sequences([g1_reference(scene, 12)], scene, "hinge")
-    env = HoiVecEnv(scene, lib, EnvConfig(num_envs=6, nthread=1, task="contact", seed=2),
+    env = HoiVecEnv(scene, lib, EnvConfig(num_envs=6, nthread=1, task="contact", seed=2, goal_dtype=goal_dtype),
                     action_map_for(scene, "joint", offset=lib.qpos[0, scene.actuator_qpos_adr]))
     env.reset()
-    torch_kernel = functools.partial(observation_and_goals, fused=False)
+    dtype = G.token_dtype(goal_dtype)
+    torch_kernel = functools.partial(observation_and_goals, fused=False, goal_dtype=dtype)
+    rtol = 0 if dtype == torch.float32 else 2.0**-8
     for _ in range(14):  # the 12-frame clip ends: every env is reset on the way
         obs_f = env._observe(env._state)
         fused_kernel, env._kernel = env._kernel, torch_kernel
         obs_t = env._observe(env._state)
         env._kernel = fused_kernel
+        assert obs_f["goal"].dtype == obs_t["goal"].dtype == dtype
         for k in ("obs", "goal", "goal_full"):
-            torch.testing.assert_close(obs_f[k], obs_t[k], atol=ATOL, rtol=0)
+            torch.testing.assert_close(obs_f[k].float(), obs_t[k].float(), atol=ATOL, rtol=rtol)
         env.step(torch.zeros(6, 29))
