@@ -321,16 +321,57 @@ def linear_velocity(p: np.ndarray, fps: float) -> np.ndarray:
     return out.reshape(p.shape)
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="never")
+def _divisors_f32(s2, d4):  # pragma: no cover - compiled
+    """``d4[4m:4m + 4] = sqrt(s2[m])``, or 1 where that norm is <= 1e-8 (``rotations._EPS``): a function of its own
+    over a contiguous row, so LLVM vectorises the square roots."""
+    for m in range(s2.shape[0]):
+        n = np.sqrt(s2[m])
+        v = n if n > 1e-8 else np.float32(1.0)
+        d4[4 * m] = v
+        d4[4 * m + 1] = v
+        d4[4 * m + 2] = v
+        d4[4 * m + 3] = v
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="never")
+def _divide_f32(x, d):  # pragma: no cover - compiled
+    """``x /= d`` for two contiguous 1-D float32 rows (vectorised: the same correctly rounded quotients)."""
+    x /= d
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def normalize_continuous_f32_kernel(q, out):  # pragma: no cover - compiled
     """``normalize_continuous_kernel`` of ``q.astype(float32)`` for float64 ``q`` (T, M, 4), into float32 ``out``
-    without the float32 copy: each component is rounded to float32 on load, then the same float32 arithmetic."""
+    (C-contiguous) without the float32 copy: each component is rounded to float32 on load, then the same float32
+    arithmetic (norm summed w, x, y, z; division by it unless <= 1e-8; the running sign flips where the dot of the
+    normalised input with the previous output, times the sign, is negative). Frame by frame, the square roots and
+    divisions of a frame's M quaternions run as two vectorised row passes (the scalar divisions were ~60 % of it)."""
     T, M = q.shape[0], q.shape[1]
     sign = np.ones(M, dtype=np.float32)
+    s2 = np.empty(M, dtype=np.float32)
+    d4 = np.empty(4 * M, dtype=np.float32)
+    rows = out.reshape(T, 4 * M)
     for t in range(T):
+        row = rows[t]
         for m in range(M):
-            _continuous_step(np.float32(q[t, m, 0]), np.float32(q[t, m, 1]), np.float32(q[t, m, 2]),
-                             np.float32(q[t, m, 3]), t, m, sign, out)
+            w, x, y, z = np.float32(q[t, m, 0]), np.float32(q[t, m, 1]), np.float32(q[t, m, 2]), np.float32(q[t, m, 3])
+            b = 4 * m
+            row[b], row[b + 1], row[b + 2], row[b + 3] = w, x, y, z
+            s2[m] = w * w + x * x + y * y + z * z
+        _divisors_f32(s2, d4)
+        _divide_f32(row, d4)
+        if t > 0:
+            prev = rows[t - 1]
+            for m in range(M):
+                b = 4 * m
+                if sign[m] * (row[b] * prev[b] + row[b + 1] * prev[b + 1] + row[b + 2] * prev[b + 2]
+                              + row[b + 3] * prev[b + 3]) < 0.0:
+                    sign[m] = -sign[m]
+        for m in range(M):
+            if sign[m] < 0.0:
+                b = 4 * m
+                row[b], row[b + 1], row[b + 2], row[b + 3] = -row[b], -row[b + 1], -row[b + 2], -row[b + 3]
 
 
 def normalize_continuous_f32(q: np.ndarray) -> np.ndarray:
