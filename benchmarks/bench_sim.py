@@ -17,7 +17,9 @@ the same process, with the env's default fused numba kernels (:mod:`interprior.s
 :mod:`interprior.sim._fused_reward`) and with the torch reference kernels, so their ratio holds even on a loaded
 machine: state read (backend arrays -> HoiState + SDF lookup; fused: :mod:`interprior.sim._fused_state`), x_t,
 goals (goal frame indices + task masks + residual + masked and full tokens, i.e. ``env._observe`` minus x_t; task
-"random", and "full" as in Stage I), reward + terminations (fused: tracking, contact and termination terms).
+"random", and "full" as in Stage I), reward + terminations (fused: tracking, contact, termination and hand terms).
+The goal tokens are the env's default bfloat16 (``EnvConfig.goal_dtype``); "goals f32" / "all f32" time the same
+fused kernels writing float32 tokens, the torch reference kernels write float32 tokens.
 
 Usage: ``python benchmarks/bench_sim.py [--quick] [--sizes 1024]``; prints a rich table and writes
 ``benchmarks/results/sim.json``.
@@ -156,6 +158,11 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         _, parts["obs" + tag] = timed(lambda f=fused: observation_vector(state, f), steps, KERNEL_REPEATS)
         _, parts["goal" + tag] = timed(lambda: env._observe(state), steps, KERNEL_REPEATS)
         parts["goal" + tag] -= parts["obs" + tag]
+    # the same fused kernels with float32 goal tokens (EnvConfig.goal_dtype "float32"; the default is bfloat16)
+    env._kernel = functools.partial(observation_and_goals, fused=True, goal_dtype=torch.float32)
+    _, parts["kern_f32"] = timed(kernels, steps, KERNEL_REPEATS)
+    _, parts["goal_f32"] = timed(lambda: env._observe(state), steps, KERNEL_REPEATS)
+    parts["goal_f32"] -= parts["obs"]
     env._kernel = fused_kernel
     task, env.cfg.task = env.cfg.task, "full"  # Stage I's goals: all revealed (masked tokens = full tokens)
     _, parts["goal_full"] = timed(lambda: env._observe(state), steps, KERNEL_REPEATS)
@@ -203,7 +210,8 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         "reward_us": 1e6 * rew_cpu / es, "torch_reward_us": 1e6 * rew_cpu_torch / es,
         "torch_obs_reward_us_per_env_step": 1e6 * parts["kern_torch"] / es,
         "torch_obs_xt_us": 1e6 * parts["obs_torch"] / es, "torch_goals_us": 1e6 * parts["goal_torch"] / es,
-        "goals_task_full_us": 1e6 * parts["goal_full"] / es, "task": env.cfg.task,
+        "goals_task_full_us": 1e6 * parts["goal_full"] / es, "task": env.cfg.task, "goal_dtype": env.cfg.goal_dtype,
+        "goals_f32_us": 1e6 * parts["goal_f32"] / es, "obs_reward_f32_us_per_env_step": 1e6 * parts["kern_f32"] / es,
         "env_wall_s": env_wall, "raw_wall_s": raw_wall,
         "obs_dim": int(env.get_observations()["obs"].shape[-1]),
         "goal_shape": list(env.get_observations()["goal"].shape[1:]),
@@ -243,7 +251,7 @@ def main() -> None:
                         "kernels fused numba, 'torch' = the torch reference kernels)")
     for col in ("case", "N", "raw mj_step /s", "env /s", "env/raw", "raw µs", "env/raw RSI", "raw RSI µs",
                 "env physics µs", "env other µs", "read µs", "x_t µs", "goals µs",
-                "reward µs", "all kernels µs", "goals µs (full)", "torch read µs", "torch x_t µs", "torch goals µs",
+                "reward µs", "all kernels µs", "goals µs (full)", "goals f32 µs", "all f32 µs", "torch read µs", "torch x_t µs", "torch goals µs",
                 "torch reward µs", "torch all µs"):
         table.add_column(col, justify="right")
     for r in rows:
@@ -253,7 +261,8 @@ def main() -> None:
                       f"{r['raw_rsi_us_per_env_step']:.0f}", f"{r['env_physics_us_per_env_step']:.0f}",
                       f"{r['env_overhead_us_per_env_step']:.1f}", f"{r['read_state_us']:.1f}", f"{r['obs_xt_us']:.1f}",
                       f"{r['goals_us']:.1f}", f"{r['reward_us']:.1f}", f"{r['obs_reward_us_per_env_step']:.1f}",
-                      f"{r['goals_task_full_us']:.1f}", f"{r['torch_read_state_us']:.1f}",
+                      f"{r['goals_task_full_us']:.1f}", f"{r['goals_f32_us']:.1f}",
+                      f"{r['obs_reward_f32_us_per_env_step']:.1f}", f"{r['torch_read_state_us']:.1f}",
                       f"{r['torch_obs_xt_us']:.1f}", f"{r['torch_goals_us']:.1f}", f"{r['torch_reward_us']:.1f}",
                       f"{r['torch_obs_reward_us_per_env_step']:.1f}")
     Console(width=200).print(table)

@@ -246,3 +246,28 @@ def test_env_observations_fused_equal_torch(goal_dtype):
         for k in ("obs", "goal", "goal_full"):
             torch.testing.assert_close(obs_f[k].float(), obs_t[k].float(), atol=ATOL, rtol=rtol)
         env.step(torch.zeros(6, 29))
+
+
+def test_c_order_specialisations_equal_any_layout():
+    """The kernels carry a C-order specialisation beside the any-layout one: C-contiguous inputs (the library and
+    the fused state read) dispatch there and give the same bits as the any-layout code."""
+    from interprior.sim import _fused_numba as K
+
+    cur, lib, idx, masks, off = case(52, n=9)
+    cur_a, lib_a = O.state_arrays(cur), O.state_arrays(lib)
+    assert all(a.flags.c_contiguous for a in cur_a + lib_a)
+    f = 19 * 52 + 14
+    outs = {}
+    for kind in ("A", "C"):
+        sig = next(s for s in K.goal_kernel.overloads if s[0].layout == kind)
+        fn = K.goal_kernel.overloads[sig].entry_point
+        for half in (False, True):
+            g32, f32 = np.zeros((9, 5, f), np.float32), np.zeros((9, 5, f), np.float32)
+            g16, f16 = np.zeros((9, 5, f), np.uint16), np.zeros((9, 5, f), np.uint16)
+            fn(*cur_a, *lib_a, idx.numpy(), masks.human.numpy(), masks.interaction.numpy(), masks.object.numpy(),
+               off.numpy(), g32, f32, g16, f16, True, half)
+            outs[kind, half] = (g32, f32, g16, f16)
+    for half in (False, True):
+        assert all(np.array_equal(a, c) for a, c in zip(outs["A", half], outs["C", half], strict=True))
+    goal, full, _ = G.library_goal_tokens(cur, lib, idx, masks, off)  # dispatched (C) = the A code's bits
+    assert np.array_equal(full.numpy(), outs["A", False][1]) and np.array_equal(goal.numpy(), outs["A", False][0])

@@ -41,9 +41,16 @@ _A2, _A3 = np.float32(1.99777106478e-1), np.float32(-3.33329491539e-1)
 # read them in place instead of copying them to C order each step.  Compiled once (cached on disk).
 _F2A, _F3A = "float32[:, :]", "float32[:, :, :]"
 _STATE = ", ".join([_F3A] * 4 + [_F2A] * 4 + [_F3A, _F2A, _F2A])
-_OBS_SIG = f"void({_STATE}, float32[:, ::1])"
-_GOAL_SIG = (f"void({_STATE}, {_STATE}, int64[:, :], boolean[:, :, :], boolean[:, :, :], boolean[:, :], int64[:, :], "
-             "float32[:, :, ::1], float32[:, :, ::1], uint16[:, :, ::1], uint16[:, :, ::1], boolean, boolean)")
+
+_GOAL_TAIL = ("int64[:, :], boolean[:, :, :], boolean[:, :, :], boolean[:, :], int64[:, :], float32[:, :, ::1], "
+              "float32[:, :, ::1], uint16[:, :, ::1], uint16[:, :, ::1], boolean, boolean")
+_GOAL_SIG = f"void({_STATE}, {_STATE}, {_GOAL_TAIL})"
+# ... and a C-order specialisation of the same kernel (numba dispatches C-contiguous inputs to it): the library's
+# and the fused state read's fields are C-contiguous, and constant strides save ~0.5 us per humanoid env-step
+_STATE_C = ", ".join(["float32[:, :, ::1]"] * 4 + ["float32[:, ::1]"] * 4 + ["float32[:, :, ::1]", "float32[:, ::1]",
+                                                                             "float32[:, ::1]"])
+_GOAL_SIG_C = f"void({_STATE_C}, {_STATE_C}, {_GOAL_TAIL})"
+_OBS_SIGS = [f"void({_STATE_C}, float32[:, ::1])", f"void({_STATE}, float32[:, ::1])"]
 # bfloat16 rounding of float32 bits (c10::BFloat16's round-to-nearest-even; NaN -> the quiet NaN 0x7FC0)
 _U16, _U_BIAS, _U_ABS, _U_INF, _BF16_NAN = np.uint32(16), np.uint32(0x7FFF), np.uint32(0x7FFFFFFF), np.uint32(
     0x7F800000), np.uint16(0x7FC0)
@@ -119,7 +126,7 @@ def _log_rel(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     return x * s, y * s, z * s
 
 
-@numba.njit(_OBS_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
+@numba.njit(_OBS_SIGS, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def observation_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc, out):  # pragma: no cover - compiled
     """x_t (paper Sec. 3.1) of N world-frame states into ``out`` (N, 20 B + 15) float32.
 
@@ -282,7 +289,7 @@ def _masked_row16(fr, mr, mh, mi, mo, nb):  # pragma: no cover - compiled
     mr[o_mo], mr[o_off] = _BF16_ONE if mo else z, fr[o_off]
 
 
-@numba.njit(_GOAL_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
+@numba.njit([_GOAL_SIG_C, _GOAL_SIG], cache=True, fastmath=False, nogil=True, error_model="numpy")
 def goal_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                 rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
                 index, mask_h, mask_i, mask_o, offsets, goal, full, goal16, full16, masked,

@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-from interprior.sim._fused_numba import _F0, _F1, _F2, _STATE, _atan2_pos, _qmul
+from interprior.sim._fused_numba import _F0, _F1, _F2, _STATE, _STATE_C, _atan2_pos, _qmul
 
 #: Rows of :func:`tracking_kernel`'s output: the keys of :func:`interprior.sim.rewards.tracking_errors`, then those
 #: of :func:`interprior.sim.rewards.contact_errors` (prefixed ``contact_``).
@@ -28,8 +28,11 @@ CONTACT_KEYS = ("contact_hand", "contact_other", "contact_all")
 TERM_KEYS = ("body_error", "object_error", "mean_dist_sim", "mean_dist_ref", "missing_hand_contact",
              "ref_in_contact")
 _HALF = np.float32(0.5)
-_TRACK_SIG = f"void({_STATE}, {_STATE}, int64[::1], float32[:, :], boolean, float32[::1], float32[:, ::1])"
-_TERM_SIG = f"void({_STATE}, {_STATE}, int64[::1], float32[:, :], float32[::1], boolean[:, ::1], float32[:, ::1])"
+_TRACK_TAIL = "int64[::1], float32[:, :], boolean, float32[::1], float32[:, ::1]"
+_TERM_TAIL = "int64[::1], float32[:, :], float32[::1], boolean[:, ::1], float32[:, ::1]"
+# any-layout states, and C-order ones (numba dispatches C-contiguous inputs there: constant strides)
+_TRACK_SIGS = [f"void({st}, {st}, {_TRACK_TAIL})" for st in (_STATE_C, _STATE)]
+_TERM_SIGS = [f"void({st}, {st}, {_TERM_TAIL})" for st in (_STATE_C, _STATE)]
 
 
 @numba.njit(inline="always")
@@ -43,7 +46,7 @@ def _angle_between(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compil
     return _F2 * _atan2_pos(vn, w)
 
 
-@numba.njit(_TRACK_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
+@numba.njit(_TRACK_SIGS, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def tracking_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                     rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
                     ridx, labels, has_labels, hand, out):  # pragma: no cover - compiled
@@ -94,7 +97,7 @@ def tracking_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
             out[10, n] = (eh + eo) / max(kh + ko, _F1)
 
 
-@numba.njit(_TERM_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
+@numba.njit(_TERM_SIGS, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def termination_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                        rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
                        ridx, labels, key, hands, out):  # pragma: no cover - compiled

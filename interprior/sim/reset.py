@@ -142,6 +142,7 @@ class MotionLibrary:
         state = HoiState(**{k: torch.cat([getattr(x, k) for x in states]) for k in states[0].__dataclass_fields__})
         if scene.sdf is not None:
             state = interaction_from_sdf(state, scene.sdf)
+        state = state.map(torch.Tensor.contiguous)  # C order: the fused kernels' specialisation reads it
         lens_t = torch.as_tensor(lens, dtype=torch.long)
         start = torch.cumsum(lens_t, 0) - lens_t
         return cls(state, np.concatenate(qp), np.concatenate(qv), torch.cat(lab), start, lens_t,
