@@ -168,6 +168,30 @@ def test_compiled_matrix_to_quat_gives_the_numpy_bits():
     assert np.all(q[:, 0] >= 0)
 
 
+@pytest.mark.parametrize("name", ["axis_angle_to_quat", "quat_to_axis_angle", "quat_to_matrix", "axis_angle_to_matrix",
+                                  "matrix_to_axis_angle"])
+def test_compiled_exp_log_and_matrix_maps_give_the_numpy_bits(name):
+    """float64 arrays of >= 4096 values take one compiled pass around numpy's sin/cos/atan2: byte for byte the numpy
+    path (chunks below the threshold), zero, tiny (< 1e-7 rad) and NaN rotations and both quaternion signs included."""
+    pytest.importorskip("numba")
+    g = np.random.default_rng(9)
+    aa = g.normal(size=(4000, 3)) * np.repeat([1e-9, 1e-4, 1.0, 10.0], 1000)[:, None]
+    aa[::17] = 0.0
+    aa[5, 1] = np.nan
+    q = R.quat_normalize(g.normal(size=(4000, 4)))
+    q[::3] *= -1.0
+    q[::11, 1:] *= 1e-9
+    x = {"axis_angle_to_quat": aa, "axis_angle_to_matrix": aa, "matrix_to_axis_angle": R.quat_to_matrix(q[:400])}
+    x = x.get(name, q)
+    if name == "matrix_to_axis_angle":
+        x = np.tile(x, (10, 1, 1))
+    fn = getattr(R, name)
+    ref = np.concatenate([fn(x[i:i + 300]) for i in range(0, len(x), 300)])
+    got = fn(x)
+    assert got.shape == ref.shape and got.tobytes() == ref.tobytes()
+    assert fn(x.reshape((10, -1) + x.shape[1:])).tobytes() == ref.tobytes()  # any leading shape
+
+
 def test_compiled_unit_continuous_equals_numpy_path():
     """Normalise + hemisphere continuity in one compiled pass = ``_continuous(quat_normalize(q))``: scaled,
     sign-flipped tracks and a zero quaternion."""

@@ -430,3 +430,101 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     out = np.empty((flat.shape[0], 4), dtype=flat.dtype)
     matrix_to_quat_kernel(flat, flat.dtype.type(1), out)
     return out.reshape(m.shape[:-2] + (4,))
+
+
+# ------------------------------------------- exp / log maps and matrices (float64, numpy's transcendental calls)
+# Twins of the numpy expressions in ``rotations`` for long float64 arrays: the arithmetic in the same order in one
+# compiled pass, the transcendental functions (sin, cos, atan2) as numpy calls on whole columns, so the bits are
+# numpy's (tests compare bytes).
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _exp_args_kernel(aa, eps, half, y):  # pragma: no cover - compiled
+    """``half = 0.5 |aa|`` and ``np.sinc``'s argument ``y = pi (half / pi)`` (``eps`` where that is 0)."""
+    for i in range(aa.shape[0]):
+        a = math.sqrt(aa[i, 0] * aa[i, 0] + aa[i, 1] * aa[i, 1] + aa[i, 2] * aa[i, 2])
+        h = 0.5 * a
+        v = np.pi * (h / np.pi)
+        half[i] = h
+        y[i] = v if v != 0.0 else eps
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _exp_quat_kernel(aa, sin_y, y, cos_half, out):  # pragma: no cover - compiled
+    """``[cos(half), aa * (0.5 * (sin(y) / y))]`` into ``out`` (N, 4)."""
+    for i in range(aa.shape[0]):
+        k = 0.5 * (sin_y[i] / y[i])
+        out[i, 0] = cos_half[i]
+        out[i, 1] = aa[i, 0] * k
+        out[i, 2] = aa[i, 1] * k
+        out[i, 3] = aa[i, 2] * k
+
+
+def axis_angle_to_quat(aa: np.ndarray) -> np.ndarray:
+    """``rotations.axis_angle_to_quat`` of a float64 array (..., 3); the same bits."""
+    flat = np.ascontiguousarray(aa.reshape(-1, 3))
+    n = flat.shape[0]
+    half, y = np.empty(n), np.empty(n)
+    _exp_args_kernel(flat, np.finfo(np.float64).eps, half, y)
+    out = np.empty((n, 4))
+    _exp_quat_kernel(flat, np.sin(y), y, np.cos(half), out)
+    return out.reshape(aa.shape[:-1] + (4,))
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _log_args_kernel(q, v, vn, w):  # pragma: no cover - compiled
+    """The standardised (w >= 0) vector parts ``v`` (N, 3), their norms ``vn`` and the scalars ``w`` of ``q``."""
+    for i in range(q.shape[0]):
+        s = -1.0 if q[i, 0] < 0 else 1.0
+        a, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        if s < 0:
+            a, x, y, z = -a, -x, -y, -z
+        v[i, 0], v[i, 1], v[i, 2] = x, y, z
+        vn[i] = math.sqrt(x * x + y * y + z * z)
+        w[i] = a
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _log_finish_kernel(v, vn, w, theta):  # pragma: no cover - compiled
+    """``v *= angle / vn`` (angle = 2 theta), or ``2 / clip(w, 1e-12)`` for ``vn < 1e-7`` (in place)."""
+    for i in range(v.shape[0]):
+        if vn[i] < 1e-7:
+            c = w[i] if not w[i] < 1e-12 else 1e-12  # np.clip keeps NaN
+            s = 2.0 / c
+        else:
+            s = (2.0 * theta[i]) / vn[i]
+        v[i, 0] = v[i, 0] * s
+        v[i, 1] = v[i, 1] * s
+        v[i, 2] = v[i, 2] * s
+
+
+def quat_to_axis_angle(q: np.ndarray) -> np.ndarray:
+    """``rotations.quat_to_axis_angle`` of a float64 array (..., 4); the same bits."""
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    n = flat.shape[0]
+    v, vn, w = np.empty((n, 3)), np.empty(n), np.empty(n)
+    _log_args_kernel(flat, v, vn, w)
+    _log_finish_kernel(v, vn, w, np.arctan2(vn, w))
+    return v.reshape(q.shape[:-1] + (3,))
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _quat_to_matrix_kernel(q, out):  # pragma: no cover - compiled
+    """``rotations.quat_to_matrix`` rows of wxyz ``q`` (N, 4) into ``out`` (N, 9)."""
+    for i in range(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        out[i, 0] = 1 - 2 * (y * y + z * z)
+        out[i, 1] = 2 * (x * y - w * z)
+        out[i, 2] = 2 * (x * z + w * y)
+        out[i, 3] = 2 * (x * y + w * z)
+        out[i, 4] = 1 - 2 * (x * x + z * z)
+        out[i, 5] = 2 * (y * z - w * x)
+        out[i, 6] = 2 * (x * z - w * y)
+        out[i, 7] = 2 * (y * z + w * x)
+        out[i, 8] = 1 - 2 * (x * x + y * y)
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """``rotations.quat_to_matrix`` of a float64 array (..., 4); the same bits."""
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    out = np.empty((flat.shape[0], 9))
+    _quat_to_matrix_kernel(flat, out)
+    return out.reshape(q.shape[:-1] + (3, 3))

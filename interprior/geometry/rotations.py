@@ -84,6 +84,11 @@ def _as_float(x: Array) -> Array:
     return x if np.issubdtype(x.dtype, np.floating) else x.astype(np.float64)
 
 
+def _long_f64(x: Array) -> bool:
+    """A float64 numpy array of >= 4096 values: where the compiled twins of the numpy expressions pay off."""
+    return isinstance(x, np.ndarray) and x.dtype == np.float64 and x.size >= 4096
+
+
 def _check_last(x: Array, n: int, name: str) -> None:
     if x.shape[-1] != n:
         raise ValueError(f"{name}: expected a trailing dimension of {n}, got shape {tuple(x.shape)}")
@@ -193,6 +198,10 @@ def axis_angle_to_quat(aa: Array) -> Array:
     """
     aa = _as_float(aa)
     _check_last(aa, 3, "axis_angle")
+    if _long_f64(aa):
+        fast = _numba_kernels()
+        if fast is not None:  # one compiled pass around numpy's sin/cos: the same bits
+            return fast.axis_angle_to_quat(aa)
     xp = _ns(aa)
     angle = xp.sqrt(xp.sum(aa * aa, axis=-1, keepdims=True))
     half = 0.5 * angle
@@ -206,8 +215,13 @@ quat_exp = axis_angle_to_quat
 
 def quat_to_axis_angle(q: Array) -> Array:
     """Log map: unit wxyz quaternion ``(..., 4)`` -> axis-angle ``(..., 3)`` with angle in [0, pi]."""
-    q = quat_standardize(_as_float(q))
+    q = _as_float(q)
     _check_last(q, 4, "quat")
+    if _long_f64(q):
+        fast = _numba_kernels()
+        if fast is not None:  # one compiled pass around numpy's atan2: the same bits
+            return fast.quat_to_axis_angle(q)
+    q = quat_standardize(q)
     xp = _ns(q)
     v = q[..., 1:]
     vn = xp.sqrt(xp.sum(v * v, axis=-1, keepdims=True))
@@ -227,6 +241,10 @@ def quat_to_matrix(q: Array) -> Array:
     """Unit wxyz quaternions ``(..., 4)`` -> rotation matrices ``(..., 3, 3)``."""
     q = _as_float(q)
     _check_last(q, 4, "quat")
+    if _long_f64(q):
+        fast = _numba_kernels()
+        if fast is not None:  # one compiled pass: the same bits
+            return fast.quat_to_matrix(q)
     xp = _ns(q)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     rows = [
