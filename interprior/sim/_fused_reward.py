@@ -17,7 +17,22 @@ import math
 import numba
 import numpy as np
 
-from interprior.sim._fused_numba import _F0, _F1, _F2, _STATE, _STATE_C, _atan2_pos, _qmul
+from interprior.sim._fused_numba import (
+    _A0,
+    _A1,
+    _A2,
+    _A3,
+    _F0,
+    _F1,
+    _F2,
+    _PI_2,
+    _PI_4,
+    _STATE,
+    _STATE_C,
+    _TAN_PI_8,
+    _atan2_pos,
+    _qmul,
+)
 
 #: Rows of :func:`tracking_kernel`'s output: the keys of :func:`interprior.sim.rewards.tracking_errors`, then those
 #: of :func:`interprior.sim.rewards.contact_errors` (prefixed ``contact_``).
@@ -46,6 +61,25 @@ def _angle_between(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compil
     return _F2 * _atan2_pos(vn, w)
 
 
+@numba.njit(inline="always")
+def _angle_between_bf(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
+    """:func:`_angle_between` branch-free (every ``if`` a select, each lane computing exactly its branch's
+    expression, as ``_fused_numba._log_rel``): the same bits, and a loop over bodies of it vectorises."""
+    w, x, y, z = _qmul(aw, -ax, -ay, -az, bw, bx, by, bz)
+    vn = math.sqrt(x * x + y * y + z * z)
+    w = abs(w)
+    zero = (vn == _F0) & (w == _F0)
+    le = vn <= w  # _atan2_pos(vn, w)
+    t = vn / w if le else w / vn
+    big = t > _TAN_PI_8
+    u = (t - _F1) / (t + _F1)
+    t = u if big else t
+    zz = t * t
+    at = (_PI_4 if big else _F0) + ((((_A0 * zz + _A1) * zz + _A2) * zz + _A3) * zz * t + t)
+    ang = at if le else _PI_2 - at
+    return _F0 if zero else _F2 * ang
+
+
 @numba.njit(_TRACK_SIGS, cache=True, fastmath=False, nogil=True, error_model="numpy")
 def tracking_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
                     rbp, rbq, rbl, rba, rop, roq, rol, roa, rbv, rbd, rbc,
@@ -59,8 +93,17 @@ def tracking_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
     at the same frames and ``hand`` (B,) 0/1 (rows left unwritten otherwise).  Means = sum / B, as torch."""
     n_env, nb = bp.shape[0], bp.shape[1]
     fb = np.float32(nb)
+    qa = np.zeros((4, nb), np.float32)  # the body quaternions, structure of arrays (the angle loop vectorises)
+    qb = np.zeros((4, nb), np.float32)
+    ang = np.zeros(nb, np.float32)
     for n in range(n_env):
         f = ridx[n]
+        for b in range(nb):
+            for q in range(4):
+                qa[q, b] = bq[n, b, q]
+                qb[q, b] = rbq[f, b, q]
+        for b in range(nb):
+            ang[b] = _angle_between_bf(qa[0, b], qa[1, b], qa[2, b], qa[3, b], qb[0, b], qb[1, b], qb[2, b], qb[3, b])
         sp, sk, sr, sl, sa, si = _F0, _F0, _F0, _F0, _F0, _F0
         eh, kh, eo, ko = _F0, _F0, _F0, _F0
         for b in range(nb):
@@ -68,8 +111,7 @@ def tracking_kernel(bp, bq, bl, ba, op, oq, ol, oa, bv, bd, bc,
             dp = math.sqrt(x * x + y * y + z * z)
             sp += dp * dp
             sk += dp
-            r = _angle_between(bq[n, b, 0], bq[n, b, 1], bq[n, b, 2], bq[n, b, 3],
-                               rbq[f, b, 0], rbq[f, b, 1], rbq[f, b, 2], rbq[f, b, 3])
+            r = ang[b]
             sr += r * r
             x, y, z = bl[n, b, 0] - rbl[f, b, 0], bl[n, b, 1] - rbl[f, b, 1], bl[n, b, 2] - rbl[f, b, 2]
             sl += x * x + y * y + z * z
