@@ -211,3 +211,49 @@ def split(a: np.ndarray, skip: int, fingers: np.ndarray, wrists: np.ndarray, par
            np.empty(NUM_STATS))  # fmt: skip
     split_kernel(a, int(skip), fingers, wrists, parents, *out)
     return out
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _rotate(w, ux, uy, uz, vx, vy, vz):  # pragma: no cover - compiled
+    """``rotations.quat_rotate`` of v by (w, u) in its numpy order: ``t = 2 (u x v)``, ``(v + w t) + u x t``."""
+    tx = 2.0 * (uy * vz - uz * vy)
+    ty = 2.0 * (uz * vx - ux * vz)
+    tz = 2.0 * (ux * vy - uy * vx)
+    return ((vx + w * tx) + (uy * tz - uz * ty), (vy + w * ty) + (uz * tx - ux * tz),
+            (vz + w * tz) + (ux * ty - uy * tx))
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def repair_fingers_kernel(body_pos, body_quat, src, mirror, mirror_parent, lost, lost_parent,
+                          fixed):  # pragma: no cover - compiled
+    """``intermimic_fingers.repair_fingers`` (the numpy reference) into ``fixed`` (T, 52, 3), float64 throughout,
+    in its operation order: the slot gather (``src[b]`` < 0: body kept), the mirrored left-thumb offsets in their
+    parents' frames averaged over frames (summed frame by frame, as numpy reduces axis 0, then divided by T), and
+    the lost right-thumb bodies rebuilt parent first."""
+    T, B = body_pos.shape[0], body_pos.shape[1]
+    for t in range(T):
+        for b in range(B):
+            s = src[b] if src[b] >= 0 else b
+            for k in range(3):
+                fixed[t, b, k] = body_pos[t, s, k]
+    J = mirror.shape[0]
+    off = np.zeros((J, 3))
+    for t in range(T):
+        for j in range(J):
+            p, c = mirror_parent[j], mirror[j]
+            q = body_quat[t, p]
+            r = _rotate(q[0], -q[1], -q[2], -q[3], fixed[t, c, 0] - fixed[t, p, 0], fixed[t, c, 1] - fixed[t, p, 1],
+                        fixed[t, c, 2] - fixed[t, p, 2])  # quat_rotate_inverse: the conjugate's vector part
+            for k in range(3):
+                off[j, k] = r[k] if t == 0 else off[j, k] + r[k]
+    for j in range(J):
+        off[j, 0] = (off[j, 0] / T) * 1.0
+        off[j, 1] = (off[j, 1] / T) * -1.0
+        off[j, 2] = (off[j, 2] / T) * 1.0
+    for t in range(T):
+        for j in range(lost.shape[0]):
+            p = lost_parent[j]
+            q = body_quat[t, p]
+            r = _rotate(q[0], q[1], q[2], q[3], off[j, 0], off[j, 1], off[j, 2])
+            for k in range(3):
+                fixed[t, lost[j], k] = fixed[t, p, k] + r[k]

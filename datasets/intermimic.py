@@ -262,14 +262,15 @@ def _object_mesh(name: str, mesh_path: str | Path) -> tuple[ObjectMesh, np.ndarr
     """The canonical mesh of object ``name`` (with InterAct's 340 object sample points, moved into its frame, when
     ``sample_points.npy`` lies beside it) and its centroid c (3,) m in the file's object frame. Memoised per file
     path and mtime; each call returns a shallow copy with its own attrs/extra (as ``canonical_object``)."""
-    sp = Path(mesh_path).with_name("sample_points.npy")
+    mesh_path = os.fspath(mesh_path)
+    sp = os.path.join(os.path.dirname(mesh_path), "sample_points.npy")  # string ops: pathlib's cost ~40 us a file
     stamps = []
     for f in (mesh_path, sp):
         try:
             stamps.append(os.stat(f).st_mtime_ns)
         except OSError:
             stamps.append(None)  # a missing mesh raises in load_mesh; missing sample points are optional
-    mesh, c = _object_mesh_cached(name, str(mesh_path), *stamps)
+    mesh, c = _object_mesh_cached(name, mesh_path, *stamps)
     return dataclasses.replace(mesh, attrs=dict(mesh.attrs), extra=dict(mesh.extra)), c
 
 

@@ -206,6 +206,26 @@ def test_compiled_split_equals_numpy_split(parts):
     assert abs(r1 - r0) < 1e-12 and r1 < 1e-6
 
 
+def test_compiled_finger_repair_equals_numpy_repair():
+    """The compiled finger repair gives the numpy reference's bytes on the defective fixture file and on random
+    tracks (1 to 5000 frames), and the repaired fixture passes the defect check."""
+    from interprior.datasets import intermimic_fingers as F
+
+    fast = im._kernels()
+    if fast is None:
+        pytest.skip("numba not installed")
+    raw = im.load_tensor(fixture_path(*OLD))
+    t, defect, _ = im._split_compiled(fast, raw, 0, "x")
+    assert defect["defective"]
+    g = np.random.default_rng(3)
+    cases = [(t.body_pos.astype(np.float64), t.body_quat)]
+    cases += [(g.normal(size=(n, 52, 3)), R.quat_normalize(g.normal(size=(n, 52, 4)))) for n in (1, 2, 150, 5000)]
+    for bp, bq in cases:
+        got = F.repair_fingers(bp, bq)
+        assert got.dtype == np.float64 and got.tobytes() == F._repair_fingers_numpy(bp, bq).tobytes()
+    assert not F.finger_defect(F.repair_fingers(*cases[0]))["defective"]
+
+
 def test_compiled_hinge_angles_match_numpy_euler():
     raw = im.load_tensor(fixture_path(*NEW)).astype(np.float64)
     exp = raw[:, im.DOF_POS].reshape(len(raw), 51, 3)
