@@ -257,44 +257,57 @@ def _check_last(a: np.ndarray, n: int) -> None:
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
-def _angvel_delta_kernel(q, out, nw):  # pragma: no cover - compiled
-    """Pass 1 of :func:`angular_velocity_split`: per frame t >= 1 the vector part of ``q_t * q_{t-1}^-1``
-    (hemisphere w >= 0) into ``out`` (T, M, 3) and its norm and w into ``nw`` (2, T, M)."""
-    T, M = q.shape[0], q.shape[1]
-    for t in range(1, T):
+def _angvel_delta_kernel(q, t0, t1, out, nw):  # pragma: no cover - compiled
+    """Pass 1 of :func:`angular_velocity_split` for frames ``t0 <= t < t1`` (t0 >= 1): the vector part of
+    ``q_t * q_{t-1}^-1`` (hemisphere w >= 0) into ``out[t]`` (T, M, 3) and its norm and w into ``nw[:, t - t0]``
+    (2, block, M)."""
+    M = q.shape[1]
+    for t in range(t0, t1):
         for m in range(M):
             w, x, y, z = _delta_quat(q, t, m)
             out[t, m, 0] = x
             out[t, m, 1] = y
             out[t, m, 2] = z
-            nw[0, t, m] = math.sqrt(x * x + y * y + z * z)
-            nw[1, t, m] = w
+            nw[0, t - t0, m] = math.sqrt(x * x + y * y + z * z)
+            nw[1, t - t0, m] = w
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
-def _angvel_scale_kernel(nw, theta, fps, out):  # pragma: no cover - compiled
-    """Pass 2: ``out[t] *= 2 atan2(n, w) / n * fps`` (``theta`` = atan2(n, w)); small rotations ``2 / w``."""
-    T, M = out.shape[0], out.shape[1]
-    for t in range(1, T):
+def _angvel_scale_kernel(nw, theta, fps, t0, t1, out):  # pragma: no cover - compiled
+    """Pass 2 for frames ``t0 <= t < t1``: ``out[t] *= 2 atan2(n, w) / n * fps`` (``theta[t - t0]`` = atan2(n, w));
+    small rotations ``2 / w``."""
+    M = out.shape[1]
+    for t in range(t0, t1):
         for m in range(M):
-            s = _log_scale(nw[0, t, m], nw[1, t, m], theta[t, m], fps)
+            s = _log_scale(nw[0, t - t0, m], nw[1, t - t0, m], theta[t - t0, m], fps)
             out[t, m, 0] = out[t, m, 0] * s
             out[t, m, 1] = out[t, m, 1] * s
             out[t, m, 2] = out[t, m, 2] * s
-    _first_frame_copies_second(out)
+
+
+#: Quaternions per block of :func:`angular_velocity_split` (its norm/w/atan2 scratch stays in the L2 cache and is
+#: reused block to block instead of three fresh (T, M) arrays).
+ANGVEL_BLOCK = 8192
 
 
 def angular_velocity_split(q: np.ndarray, fps: float) -> np.ndarray:
-    """:func:`angular_velocity` with the ``atan2`` taken out of the compiled loop as one numpy ufunc call (SIMD;
+    """:func:`angular_velocity` with the ``atan2`` taken out of the compiled loop as numpy ufunc calls (SIMD;
     numba calls libm per value): the same formulas and dtypes, only the atan2 implementation differs (an ulp).
-    ``q`` (T, ..., 4) wxyz float32/float64 -> (T, ..., 3) rad/s, same dtype."""
+    ``q`` (T, ..., 4) wxyz float32/float64 -> (T, ..., 3) rad/s, same dtype. Runs in blocks of whole frames."""
     _check_last(q, 4)
     flat = np.ascontiguousarray(q.reshape(q.shape[0], -1, 4))
-    out = np.empty(flat.shape[:2] + (3,), dtype=flat.dtype)
-    nw = np.ones((2,) + flat.shape[:2], dtype=flat.dtype)  # row 0 (frame 0) unused
-    _angvel_delta_kernel(flat, out, nw)
-    theta = np.arctan2(nw[0], nw[1])
-    _angvel_scale_kernel(nw, theta, float(fps), out)
+    T, M = flat.shape[:2]
+    out = np.empty((T, M, 3), dtype=flat.dtype)
+    step = max(1, ANGVEL_BLOCK // max(M, 1))  # frames per block
+    nw = np.ones((2, min(step, max(T - 1, 1)), M), dtype=flat.dtype)
+    theta = np.empty(nw.shape[1:], dtype=flat.dtype)
+    for t0 in range(1, T, step):
+        t1 = min(T, t0 + step)
+        n = t1 - t0
+        _angvel_delta_kernel(flat, t0, t1, out, nw)
+        np.arctan2(nw[0, :n], nw[1, :n], out=theta[:n])
+        _angvel_scale_kernel(nw, theta, float(fps), t0, t1, out)
+    _first_frame_copies_second(out)
     return out.reshape(q.shape[:-1] + (3,))
 
 
