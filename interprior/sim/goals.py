@@ -309,7 +309,8 @@ def library_goal_tokens(current: HoiState, library: HoiState, index: torch.Tenso
         raise ValueError(f"library_goal_tokens: current {cur[0].shape[:2]} and library {lib[0].shape[:2]} (., bodies), "
                          f"index {(n, g)}; masks human/interaction/object and offsets have shapes {shapes}")
     # every bit revealed (task "full", the expert's input): the masked tokens are the full ones, written once
-    revealed = bool(masks.human.all()) and bool(masks.interaction.all()) and bool(masks.object.all())
+    # (numpy's all(): torch's bool all() over a (1024, 5, 52) mask took 0.8-3 ms on one thread here, numpy ~8 us)
+    revealed = all(bool(m.numpy().all()) for m in (masks.object, masks.interaction, masks.human))
     half = dtype == torch.bfloat16
     full = torch.empty(n, g, 19 * nb + 14, dtype=torch.bfloat16 if half else torch.float32)
     goal = full if revealed else torch.empty_like(full)
