@@ -160,6 +160,20 @@ def load_json(path: str | Path) -> object:
         raise InputError(path, None, f"truncated or corrupt JSON: {exc}") from exc
 
 
+def max_det_error(rot: np.ndarray) -> float:
+    """``max |det(R) - 1|`` over rotation matrices ``rot`` (..., 3, 3), by the closed-form 3 x 3 determinant in
+    float64 (the validity check of source rotations; ``np.linalg.det``'s LU per matrix cost ~0.8 ms per 6000 and
+    differs from this only by rounding, ~1e-16)."""
+    m = np.asarray(rot, dtype=np.float64)
+    if m.size == 0:
+        return 0.0
+    a, b, c = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    d, e, f = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
+    g, h, i = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return float(np.max(np.abs(det - 1.0)))
+
+
 def require(container: Mapping, key: str, path: str | Path, where: str = "") -> object:
     """``container[key]`` or an InputError naming the missing field."""
     if not isinstance(container, Mapping) or key not in container:

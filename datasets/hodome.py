@@ -38,6 +38,7 @@ from .common import (
     load_json,
     load_mesh,
     load_npz,
+    max_det_error,
     object_id,
     register,
     require,
@@ -254,7 +255,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         v, f = load_mesh(mpath)
         mesh, _ = canonical_object(object_id("hodome", obj), v, f, mpath, G=RX_PLUS_90)  # the npz poses the vertex-mean-centred mesh
         src_files, floor, model = [hpath, opath], "source", "smplx"
-    if np.abs(np.linalg.det(orot) - 1).max() > 1e-3:
+    if max_det_error(orot) > 1e-3:
         raise InputError(item.path, "object_R", "not a rotation (det != 1)")
 
     seqs = []

@@ -31,6 +31,7 @@ from .common import (
     check_gender,
     load_json,
     load_mesh,
+    max_det_error,
     object_id,
     register,
     require,
@@ -91,8 +92,7 @@ def _object(seq: dict, path: Path, where: str, name: str, root: Path, T: int, no
     rot = as_array(require(seq, "obj_rot", path, where), path, where + "obj_rot", (T, 3, 3))
     trans = as_array(require(seq, "obj_trans", path, where), path, where + "obj_trans", (T, 3, 1))[:, :, 0]
     s = _scale(seq, path, "obj_scale", T, where)
-    det = np.linalg.det(rot)
-    if np.abs(det - 1).max() > 1e-3:
+    if max_det_error(rot) > 1e-3:
         raise InputError(path, where + "obj_rot", "not a rotation matrix (det != 1)")
     cap = root / "captured_objects"
     if name in TWO_PART and "obj_bottom_rot" in seq:

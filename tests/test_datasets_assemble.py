@@ -222,3 +222,17 @@ def test_make_sequence_folds_the_position_shift_into_the_float32_pass():
         for f in ("root_pos", "body_pos", "body_lin_vel", "body_quat", "body_ang_vel", "dof_pos"):
             assert _same_bits(getattr(a.human, f), getattr(b.human, f)), f
         np.testing.assert_allclose(b.human.body_pos[:, :, 2], (bp[:, :, 2] + 0.37).astype(np.float32), rtol=0)
+
+
+def test_max_det_error_is_the_determinant_check():
+    from interprior.datasets.common import max_det_error
+
+    rot = R.quat_to_matrix(R.quat_normalize(np.random.default_rng(14).normal(size=(500, 4))))
+    assert max_det_error(rot) < 1e-12
+    assert max_det_error(np.zeros((0, 3, 3))) == 0.0
+    bad = rot.copy()
+    bad[7] *= 2.0  # det 8
+    bad[9] = np.diag([1.0, 1.0, -1.0])  # a reflection: det -1
+    assert abs(max_det_error(bad) - 7.0) < 1e-12
+    assert abs(max_det_error(bad[9:10]) - 2.0) < 1e-15
+    np.testing.assert_allclose(max_det_error(bad[:50]), np.abs(np.linalg.det(bad[:50]) - 1).max(), rtol=1e-12)
