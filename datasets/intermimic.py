@@ -292,7 +292,8 @@ def convert_tensor(
     variant: str = "", source_sha256: str = "",
 ) -> Converted:
     """Pure conversion of one (T, 591) float32 tensor (``path`` is only named in errors and provenance)."""
-    path = Path(path)
+    path = path if isinstance(path, Path) else Path(path)
+    stem = path.stem  # pathlib properties re-parse on every access (~5 us each)
     notes: list[str] = []
     fast = _kernels() if arr.dtype == np.float32 and arr.ndim == 2 and arr.shape[1] == NUM_COLS else None
     if fast is not None:
@@ -327,7 +328,7 @@ def convert_tensor(
     if root_mismatch > 1e-4:
         raise InputError(path, "root_pos (cols 0:3)", "root position differs from body_pos[0]")
 
-    name = _object_name(path.stem)
+    name = _object_name(stem)
     objects = {}
     obj_pos, obj_quat = t.obj_pos, t.obj_quat
     if mesh_path is not None:
@@ -344,7 +345,7 @@ def convert_tensor(
         obj_pos, obj_quat = rigid_transform(G, d, obj_pos, obj_quat)
         extra["heading_canonicalized"] = 1
 
-    subject = path.stem.split("_")[0]
+    subject = stem.split("_")[0]
     meta = SequenceMeta(
         dataset="intermimic", source_file=str(path), source_sha256=source_sha256, subject=subject,
         gender="neutral", object_id=object_id("intermimic", name), fps=30.0,
@@ -397,9 +398,10 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
     except OSError as exc:
         raise InputError(path, None, f"cannot read the file: {exc}") from exc
     arr = load_tensor(path, raw)
-    mesh = _find_mesh(path, _object_name(path.stem), options, item.info.get("root"))
+    stem = path.stem
+    mesh = _find_mesh(path, _object_name(stem), options, item.info.get("root"))
     variant = path.parent.name
-    return convert_tensor(arr, path, options, mesh, sequence_id=f"intermimic:{variant}:{path.stem}",
+    return convert_tensor(arr, path, options, mesh, sequence_id=f"intermimic:{variant}:{stem}",
                           variant=variant, source_sha256=hashlib.sha256(raw).hexdigest())
 
 
