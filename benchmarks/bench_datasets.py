@@ -30,22 +30,28 @@ SHARED = (REPO / ".." / "shared" / "fixtures").resolve()
 TARGET = 100_000.0
 
 
-def _time_convert(name: str, src: Path, options, repeats: int) -> tuple[float, int]:
-    """Best of ``repeats`` whole conversions (discover + convert every item). Each repeat hashes its source files
+def _time_convert(name: str, src: Path, options, repeats: int) -> tuple[float, float, int]:
+    """Best and median of ``repeats`` whole conversions (discover + convert every item) after one untimed warm-up
+    conversion of the first item; conversions under 50 ms are repeated until 0.5 s have passed (one 4-file
+    InterMimic repeat is ~5 ms, and this VM's speed moves between seconds). Each repeat hashes its source files
     again (the per-process SHA-256 memo is cleared: a real run hashes every file once); memoised object meshes stay
     (a corpus has far more sequences than objects, so a real run parses each mesh once per worker)."""
+    import statistics
+
     from interprior.datasets import common
 
     conv = common.get_converter(name)
-    best = float("inf")
+    times: list[float] = []
     frames = 0
-    for _ in range(repeats):
+    conv.convert(conv.discover(src, options)[0], options)  # untimed: compiled-kernel cache loads, mesh parsing
+    start = time.perf_counter()
+    while len(times) < repeats or (times[0] < 0.05 and time.perf_counter() - start < 0.5):
         common._sha256_cached.cache_clear()
         t0 = time.perf_counter()
         items = conv.discover(src, options)
         frames = sum(s.num_frames for it in items for s in conv.convert(it, options).sequences)
-        best = min(best, time.perf_counter() - t0)
-    return best, frames
+        times.append(time.perf_counter() - t0)
+    return min(times), statistics.median(times), frames
 
 
 def _breakdown(T: int) -> list[dict]:
@@ -134,15 +140,18 @@ def main() -> None:
             cases.append(("behave", SHARED / "behave"))
         if (SHARED / "intermimic").is_dir():
             cases.append(("intermimic", SHARED / "intermimic"))
-        for name, src in cases:
-            label = f"{name} ({'real' if str(src).startswith(str(SHARED)) else src.name})"
-            for mode in ("joints", "vertices"):
+        # every joints-only row first: the vertex rows build (T, 10475, 3) arrays of hundreds of MB, after which the
+        # process's heap slows the small InterMimic conversions (median 120k -> 65-85k frames/s, best unchanged)
+        for mode in ("joints", "vertices"):
+            for name, src in cases:
+                label = f"{name} ({'real' if str(src).startswith(str(SHARED)) else src.name})"
                 if name == "intermimic" and mode == "vertices":
                     continue  # the .pt files carry body positions; no body model is involved
                 opts = ConvertOptions(body_models_dir=str(models) if mode == "vertices" else None)
-                sec, frames = _time_convert(name, src, opts, args.repeats)
+                sec, med, frames = _time_convert(name, src, opts, args.repeats)
                 rows.append({"converter": label, "mode": mode, "frames": frames, "seconds": round(sec, 4),
-                             "frames_per_s_per_core": round(frames / sec, 1)})
+                             "frames_per_s_per_core": round(frames / sec, 1),
+                             "median_frames_per_s_per_core": round(frames / med, 1)})
         # one whole job (convert + shard write + merge) on the largest synthetic set, joints-only
         t0 = time.perf_counter()
         rep = convert_dataset("interact", tmp / "interact" / "behave", tmp / "job.h5", jobs=1, progress=False)
@@ -153,13 +162,14 @@ def main() -> None:
     rows += _breakdown(F * N)
     table = Table(title=f"converter throughput, 1 core ({platform.processor() or platform.machine()}, load average "
                         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
-    for col in ("converter", "mode", "frames", "seconds", "frames/s/core", "target"):
+    for col in ("converter", "mode", "frames", "seconds", "frames/s/core", "median", "target"):
         table.add_column(col, justify="right" if col not in ("converter", "mode") else "left")
     for r in rows:
         ok = "" if r["mode"] != "joints" or r["converter"].startswith("stage") else (
             "met" if r["frames_per_s_per_core"] >= TARGET else "below")
         table.add_row(r["converter"], r["mode"], str(r["frames"]), f"{r['seconds']:.3f}",
-                      f"{r['frames_per_s_per_core']:,.0f}", ok)
+                      f"{r['frames_per_s_per_core']:,.0f}",
+                      f"{r['median_frames_per_s_per_core']:,.0f}" if "median_frames_per_s_per_core" in r else "", ok)
     Console().print(table)
     result = {"benchmark": "datasets", "load_average_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(), "target_joints_frames_per_s_per_core": TARGET, "frames_per_sequence": F,
               "sequences": N, "python": platform.python_version(), "machine": platform.machine(), "rows": rows}
