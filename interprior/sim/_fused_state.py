@@ -60,32 +60,57 @@ def _axis(p, org, spc, hi, dm):  # pragma: no cover - compiled
     return pc, np.int64(i0), u - i0
 
 
+#: Bodies per block of the SDF lookup (one AVX-512 register of float32).
+_BLK = 16
+
+
 @numba.njit(inline="always")
-def _sdf_point(v, dims, org, spc, px, py, pz):  # pragma: no cover - compiled
-    """``query_sdf`` of one object-frame point (m) in grid ``v`` float32 whose own samples are the first ``dims``
-    (3,) along each axis (a stacked grid is padded to the largest): (distance, vector x, y, z)."""
-    if not (px == px and py == py and pz == pz):  # NaN: no cell to read
-        return _NAN, _NAN, _NAN, _NAN
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    ox, oy, oz, sx, sy, sz = org[0], org[1], org[2], spc[0], spc[1], spc[2]
-    cx_, i, tx = _axis(px, ox, sx, np.float32(nx - 1) * sx + ox, nx)
-    cy_, j, ty = _axis(py, oy, sy, np.float32(ny - 1) * sy + oy, ny)
-    cz_, k, tz = _axis(pz, oz, sz, np.float32(nz - 1) * sz + oz, nz)
-    c0, c1, c2, c3 = v[i, j, k], v[i, j, k + 1], v[i, j + 1, k], v[i, j + 1, k + 1]  # (x, y, z) bits = (4, 2, 1)
-    c4, c5, c6, c7 = v[i + 1, j, k], v[i + 1, j, k + 1], v[i + 1, j + 1, k], v[i + 1, j + 1, k + 1]
-    x0, x1, x2, x3 = _lerp(c0, c4, tx), _lerp(c1, c5, tx), _lerp(c2, c6, tx), _lerp(c3, c7, tx)
-    y0, y1 = _lerp(x0, x2, ty), _lerp(x1, x3, ty)
-    d = _lerp(y0, y1, tz)
-    ex, ey, ez = px - cx_, py - cy_, pz - cz_  # from the box back to the point (0 inside the box)
-    dist = d + np.sqrt(ex * ex + ey * ey + ez * ez)
-    # exact derivative of the trilinear interpolant inside the cell
-    gz = y1 - y0
-    gy = _lerp(x2 - x0, x3 - x1, tz)
-    gx = _lerp(_lerp(c4 - c0, c6 - c2, ty), _lerp(c5 - c1, c7 - c3, ty), tz)
-    gx, gy, gz = gx / sx, gy / sy, gz / sz
-    r = _F1 / np.sqrt(max(gx * gx + gy * gy + gz * gz, _EPS_G2))
-    md = -d
-    return dist, md * (gx * r) - ex, md * (gy * r) - ey, md * (gz * r) - ez
+def _sdf_block(v, nx, ny, nz, ox, oy, oz, sx, sy, sz, hx, hy, hz, sp, cell, wt, cs, sd):  # pragma: no cover
+    """``query_sdf`` of a block of ``_BLK`` object-frame points ``sp`` (3, _BLK) m in grid ``v`` float32, whose own
+    samples are the first ``n*`` along each axis (a stacked grid is padded to the largest), into ``sd`` (4, _BLK) =
+    (distance m, nearest vector x, y, z m).  Three loops: the cell search (vectorises: its divisions), the eight
+    corner reads (scalar: LLVM does not vectorise the gathers), the interpolation and its gradient (vectorises:
+    divisions and square roots; the one scalar loop of all three was 2.6 vs 1.4 us per humanoid env-step, same
+    bits).  Branch-free (every ``if`` a select, each lane computing exactly its branch's expression); a NaN point
+    reads the grid's first cell and gives NaN.  ``o*``, ``s*`` origin and spacing, ``h*`` = the far corner
+    ``(n - 1) * s + o``; scratch ``cell`` (3, _BLK) int64, ``wt`` (6, _BLK) (cell weights, point minus its
+    clamped coordinates), ``cs`` (8, _BLK) corner values."""
+    for j in range(_BLK):
+        px, py, pz = sp[0, j], sp[1, j], sp[2, j]
+        bad = (px != px) | (py != py) | (pz != pz)
+        px = ox if bad else px
+        py = oy if bad else py
+        pz = oz if bad else pz
+        cx_, i, tx = _axis(px, ox, sx, hx, nx)
+        cy_, jj, ty = _axis(py, oy, sy, hy, ny)
+        cz_, k, tz = _axis(pz, oz, sz, hz, nz)
+        cell[0, j], cell[1, j], cell[2, j] = i, jj, k
+        wt[0, j], wt[1, j], wt[2, j] = tx, ty, tz
+        wt[3, j], wt[4, j], wt[5, j] = px - cx_, py - cy_, pz - cz_  # from the box back to the point
+    for j in range(_BLK):
+        i, jj, k = cell[0, j], cell[1, j], cell[2, j]
+        cs[0, j], cs[1, j], cs[2, j], cs[3, j] = v[i, jj, k], v[i, jj, k + 1], v[i, jj + 1, k], v[i, jj + 1, k + 1]
+        cs[4, j], cs[5, j] = v[i + 1, jj, k], v[i + 1, jj, k + 1]
+        cs[6, j], cs[7, j] = v[i + 1, jj + 1, k], v[i + 1, jj + 1, k + 1]
+    for j in range(_BLK):
+        c0, c1, c2, c3, c4, c5, c6, c7 = cs[0, j], cs[1, j], cs[2, j], cs[3, j], cs[4, j], cs[5, j], cs[6, j], cs[7, j]
+        tx, ty, tz, ex, ey, ez = wt[0, j], wt[1, j], wt[2, j], wt[3, j], wt[4, j], wt[5, j]
+        x0, x1, x2, x3 = _lerp(c0, c4, tx), _lerp(c1, c5, tx), _lerp(c2, c6, tx), _lerp(c3, c7, tx)
+        y0, y1 = _lerp(x0, x2, ty), _lerp(x1, x3, ty)
+        d = _lerp(y0, y1, tz)
+        dist = d + np.sqrt(ex * ex + ey * ey + ez * ez)
+        gz = y1 - y0
+        gy = _lerp(x2 - x0, x3 - x1, tz)
+        gx = _lerp(_lerp(c4 - c0, c6 - c2, ty), _lerp(c5 - c1, c7 - c3, ty), tz)
+        gx, gy, gz = gx / sx, gy / sy, gz / sz
+        r = _F1 / np.sqrt(max(gx * gx + gy * gy + gz * gz, _EPS_G2))
+        md = -d
+        px, py, pz = sp[0, j], sp[1, j], sp[2, j]
+        bad = (px != px) | (py != py) | (pz != pz)
+        sd[0, j] = _NAN if bad else dist
+        sd[1, j] = _NAN if bad else md * (gx * r) - ex
+        sd[2, j] = _NAN if bad else md * (gy * r) - ey
+        sd[3, j] = _NAN if bad else md * (gz * r) - ez
 
 
 @numba.njit(_SIG, cache=True, fastmath=False, nogil=True, error_model="numpy")
@@ -105,6 +130,10 @@ def state_kernel(xpos, xquat, cvel, com, sensor, ids, roots, cadr, sdf, org, spc
     """
     n_env, nb = bp.shape[0], bp.shape[1]
     has_contact = cadr.shape[0] > 0
+    # SDF lookup scratch, one block of bodies (structure of arrays): object-frame points, cells, weights, corners,
+    # results (distance, object-frame vector)
+    sp, sd = np.zeros((3, _BLK), np.float32), np.zeros((4, _BLK), np.float32)
+    cell, wt, cs = np.zeros((3, _BLK), np.int64), np.zeros((6, _BLK), np.float32), np.zeros((8, _BLK), np.float32)
     for n in range(n_env):
         for jb in range(nb + 1):
             i, r = ids[jb], roots[jb]
@@ -132,16 +161,30 @@ def state_kernel(xpos, xquat, cvel, com, sensor, ids, roots, cadr, sdf, org, spc
         ox, oy, oz = op[n, 0], op[n, 1], op[n, 2]
         for b in range(nb):
             bc[n, b] = _F1 if has_contact and sensor[n, cadr[b]] > 0 else _F0
-            if has_sdf:
-                # into the object frame (rotation by the conjugate), look up, rotate the vector back
-                x, y, z = _rotate(w, -qx, -qy, -qz, bp[n, b, 0] - ox, bp[n, b, 1] - oy, bp[n, b, 2] - oz)
-                g = gidx[n]
-                d, vx, vy, vz = _sdf_point(sdf[g], dims[g], org[g], spc[g], x, y, z)
-                bd[n, b] = d
-                bv[n, b, 0], bv[n, b, 1], bv[n, b, 2] = _rotate(w, qx, qy, qz, vx, vy, vz)
-            else:
+        if not has_sdf:
+            for b in range(nb):
                 bd[n, b] = _F0
                 bv[n, b, 0], bv[n, b, 1], bv[n, b, 2] = _F0, _F0, _F0
+            continue
+        g = gidx[n]
+        v = sdf[g]
+        nx, ny, nz = dims[g, 0], dims[g, 1], dims[g, 2]
+        gox, goy, goz, sx, sy, sz = org[g, 0], org[g, 1], org[g, 2], spc[g, 0], spc[g, 1], spc[g, 2]
+        hx, hy, hz = np.float32(nx - 1) * sx + gox, np.float32(ny - 1) * sy + goy, np.float32(nz - 1) * sz + goz
+        for b0 in range(0, nb, _BLK):
+            m = min(_BLK, nb - b0)
+            # into the object frame (rotation by the conjugate); padding lanes look up the object origin
+            for j in range(_BLK):
+                sp[0, j], sp[1, j], sp[2, j] = _F0, _F0, _F0
+            for j in range(m):
+                b = b0 + j
+                sp[0, j], sp[1, j], sp[2, j] = _rotate(w, -qx, -qy, -qz, bp[n, b, 0] - ox, bp[n, b, 1] - oy,
+                                                       bp[n, b, 2] - oz)
+            _sdf_block(v, nx, ny, nz, gox, goy, goz, sx, sy, sz, hx, hy, hz, sp, cell, wt, cs, sd)
+            for j in range(m):  # the distance, and the vector rotated back
+                b = b0 + j
+                bd[n, b] = sd[0, j]
+                bv[n, b, 0], bv[n, b, 1], bv[n, b, 2] = _rotate(w, qx, qy, qz, sd[1, j], sd[2, j], sd[3, j])
 
 
 _FIELDS = ("xpos", "xquat", "cvel", "subtree_com")
