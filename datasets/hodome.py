@@ -17,6 +17,9 @@ row-major) **(unverified for NeuralDome)**.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +38,6 @@ from .common import (
     as_array,
     canonical_object,
     lerp_at,
-    load_json,
     load_mesh,
     load_npz,
     max_det_error,
@@ -86,27 +88,60 @@ def discover(src: Path, options: ConvertOptions) -> list[SourceItem]:
     return items  # HODome has no official split: every sequence is kept (split unset)
 
 
-def _frames(folder: Path) -> list[Path]:
-    files = sorted(folder.glob("*.json"))
-    if not files:
+def _frames(folder: Path) -> list[tuple[int, str]]:
+    """``(frame number, path)`` of the per-frame JSON files in ``folder``, sorted by file name (``os.scandir``:
+    ``Path.glob`` + sorting Paths was ~40 % of a legacy conversion)."""
+    try:
+        names = sorted(e.name for e in os.scandir(folder) if e.name.endswith(".json"))
+    except FileNotFoundError:
+        names = []
+    if not names:
         raise InputError(folder, None, "no per-frame JSON files")
-    for f in files:
-        if not f.stem.isdigit():
-            raise InputError(f, None, "per-frame files must be named <frame:06d>.json")
-    return files
+    out = []
+    for name in names:
+        stem = name[:-5]
+        if not stem.isdigit():
+            raise InputError(folder / name, None, "per-frame files must be named <frame:06d>.json")
+        out.append((int(stem), os.path.join(folder, name)))
+    return out
 
 
-def _legacy_arrays(seq_dir: Path) -> dict:
-    """Stack the per-frame JSON of one legacy sequence (only frames present for both human and object)."""
-    hfiles = {int(f.stem): f for f in _frames(seq_dir / "smplh")}
-    ofiles = {int(f.stem): f for f in _frames(seq_dir / "object" / "refine" / "json")}
+def _read_all(files: list[tuple[int, str]], digests: list[str]) -> dict[int, bytes]:
+    """Each file's bytes, read once: its SHA-256 (appended to ``digests``, the per-file digests that
+    ``common.sha256_files`` combines) and its JSON both come from them."""
+    data = {}
+    for fr, path in files:
+        try:
+            with open(path, "rb") as fh:
+                b = fh.read()
+        except OSError as exc:
+            raise InputError(path, None, f"unreadable: {exc}") from exc
+        digests.append(hashlib.sha256(b).hexdigest())
+        data[fr] = b
+    return data
+
+
+def _parse_json(path: str, b: bytes) -> object:
+    try:
+        return json.loads(b)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(path, None, f"truncated or corrupt JSON: {exc}") from exc
+
+
+def _legacy_arrays(seq_dir: Path) -> tuple[dict, str]:
+    """Stack the per-frame JSON of one legacy sequence (only frames present for both human and object); also the
+    provenance hash of every JSON file of the sequence (``sha256_files`` over the human then the object files)."""
+    hlist, olist = _frames(seq_dir / "smplh"), _frames(seq_dir / "object" / "refine" / "json")
+    digests: list[str] = []
+    hdata, odata = _read_all(hlist, digests), _read_all(olist, digests)
+    hfiles, ofiles = dict(hlist), dict(olist)
     frames = sorted(set(hfiles) & set(ofiles))
     if not frames:
         raise InputError(seq_dir, "frames", "no frame has both a human and an object JSON")
     cols = {k: [] for k in ("poses", "shapes", "Rh", "Th", "handl", "handr", "object_R", "object_T")}
     for fr in frames:
         hp = hfiles[fr]
-        annots = require(load_json(hp), "annots", hp)
+        annots = require(_parse_json(hp, hdata[fr]), "annots", hp)
         if not isinstance(annots, list) or not annots or not isinstance(annots[0], dict):
             raise InputError(hp, "annots", "expected a non-empty list of parameter dicts")
         a = annots[0]
@@ -115,7 +150,7 @@ def _legacy_arrays(seq_dir: Path) -> dict:
         for k in ("handl", "handr"):
             cols[k].append(np.asarray(a.get(k, np.zeros(0)), dtype=np.float64).reshape(-1))
         op = ofiles[fr]
-        o = load_json(op)
+        o = _parse_json(op, odata[fr])
         cols["object_R"].append(np.asarray(require(o, "object_R", op), dtype=np.float64).reshape(-1))
         cols["object_T"].append(np.asarray(require(o, "object_T", op), dtype=np.float64).reshape(-1))
     out = {"frames": np.asarray(frames)}
@@ -124,7 +159,8 @@ def _legacy_arrays(seq_dir: Path) -> dict:
         if len(lens) != 1:
             raise InputError(seq_dir, k, f"per-frame lengths differ: {sorted(lens)}")
         out[k] = np.stack(v)
-    return out
+    sha = digests[0] if len(digests) == 1 else hashlib.sha256("".join(digests).encode()).hexdigest()
+    return out, sha
 
 
 def _source_rows(seconds: np.ndarray):
@@ -182,7 +218,7 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
     notes: list[str] = []
     if layout == "legacy":
         seq_dir = root / "mocap" / seq_name
-        a = _legacy_arrays(seq_dir)
+        a, sha = _legacy_arrays(seq_dir)
         where = seq_dir / "smplh"
         T = len(a["frames"])
         poses = a["poses"]
@@ -214,7 +250,6 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         v, f = load_mesh(mpath)
         mesh, c = canonical_object(object_id("hodome", obj), v, f, mpath, G=RX_PLUS_90)
         otrans = otrans + np.einsum("tij,j->ti", orot, c)  # uncentred template: p = R c + T
-        src_files = sorted((seq_dir / "smplh").glob("*.json")) + sorted(opath.glob("*.json"))
         frames, floor, model = a["frames"], "feet+object", "smplh"
 
         def pose_rows(rows, pose=pose):
@@ -254,12 +289,12 @@ def convert(item: SourceItem, options: ConvertOptions) -> Converted:
         mpath = root / "scaned_object" / obj / f"{obj}_face1000.obj"
         v, f = load_mesh(mpath)
         mesh, _ = canonical_object(object_id("hodome", obj), v, f, mpath, G=RX_PLUS_90)  # the npz poses the vertex-mean-centred mesh
-        src_files, floor, model = [hpath, opath], "source", "smplx"
+        floor, model = "source", "smplx"
+        sha = sha256_files([hpath, opath])
     if max_det_error(orot) > 1e-3:
         raise InputError(item.path, "object_R", "not a rotation (det != 1)")
 
     seqs = []
-    sha = sha256_files(src_files)
     segs = _segments(np.asarray(frames))
     if not segs:
         raise InputError(item.path, "frames", "no run of >= 2 consecutive frames")
