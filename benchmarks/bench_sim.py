@@ -18,8 +18,9 @@ the same process, with the env's default fused numba kernels (:mod:`interprior.s
 machine: state read (backend arrays -> HoiState + SDF lookup; fused: :mod:`interprior.sim._fused_state`), x_t,
 goals (goal frame indices + task masks + residual + masked and full tokens, i.e. ``env._observe`` minus x_t; task
 "random", and "full" as in Stage I), reward + terminations (fused: tracking, contact, termination and hand terms).
-The goal tokens are the env's default bfloat16 (``EnvConfig.goal_dtype``); "goals f32" / "all f32" time the same
-fused kernels writing float32 tokens, the torch reference kernels write float32 tokens.
+The env runs with bfloat16 goal tokens (``EnvConfig.goal_dtype = "bfloat16"``, an option: the default is float32);
+"goals f32" / "all f32" time the same fused kernels writing float32 tokens (the default), the torch reference
+kernels write float32 tokens.
 
 Usage: ``python benchmarks/bench_sim.py [--quick] [--sizes 1024]``; prints a rich table and writes
 ``benchmarks/results/sim.json``.
@@ -110,7 +111,7 @@ def timed(fn, steps: int, repeats: int = REPEATS) -> tuple[float, float]:
 
 
 def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict:
-    env = HoiVecEnv(scene, lib, EnvConfig(num_envs=n, nthread=1, seed=0), action_map_for(scene, "joint"))
+    env = HoiVecEnv(scene, lib, EnvConfig(num_envs=n, nthread=1, seed=0, goal_dtype="bfloat16"), action_map_for(scene, "joint"))
     env.reset()
     act = scene.actuator_qpos_adr
 
@@ -158,7 +159,7 @@ def bench_case(name: str, scene, lib: MotionLibrary, n: int, steps: int) -> dict
         _, parts["obs" + tag] = timed(lambda f=fused: observation_vector(state, f), steps, KERNEL_REPEATS)
         _, parts["goal" + tag] = timed(lambda: env._observe(state), steps, KERNEL_REPEATS)
         parts["goal" + tag] -= parts["obs" + tag]
-    # the same fused kernels with float32 goal tokens (EnvConfig.goal_dtype "float32"; the default is bfloat16)
+    # the same fused kernels with float32 goal tokens (EnvConfig.goal_dtype "float32", the default)
     env._kernel = functools.partial(observation_and_goals, fused=True, goal_dtype=torch.float32)
     _, parts["kern_f32"] = timed(kernels, steps, KERNEL_REPEATS)
     _, parts["goal_f32"] = timed(lambda: env._observe(state), steps, KERNEL_REPEATS)

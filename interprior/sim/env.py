@@ -65,7 +65,7 @@ class EnvConfig:
     seed: int = 0
     hand_fingertips: dict[str, tuple[str, ...]] | None = None  # hand -> (thumb tip, other tips...) body names
     compile: bool = False  # torch.compile the observation/goal kernel (see _maybe_compile)
-    goal_dtype: str = "bfloat16"  # obs["goal"] / obs["goal_full"] dtype: bfloat16 | float32 (goals.TOKEN_DTYPES)
+    goal_dtype: str = "float32"  # obs["goal"] / obs["goal_full"] dtype: float32 | bfloat16 (goals.TOKEN_DTYPES)
 
     def to_dict(self) -> dict:
         return asdict(self)
