@@ -95,6 +95,20 @@ def _atan2_pos(a, b):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
+def _atan2_pos_bf(a, b):  # pragma: no cover - compiled
+    """:func:`_atan2_pos` branch-free (every ``if`` a select, each lane computing exactly its branch's expression),
+    so a loop over bodies of it vectorises; the same bits."""
+    le = a <= b
+    t = a / b if le else b / a
+    big = t > _TAN_PI_8
+    u = (t - _F1) / (t + _F1)
+    t = u if big else t
+    zz = t * t
+    at = (_PI_4 if big else _F0) + ((((_A0 * zz + _A1) * zz + _A2) * zz + _A3) * zz * t + t)
+    return at if le else _PI_2 - at
+
+
+@numba.njit(inline="always")
 def _qmul(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     """Hamilton product ``a * b`` of wxyz quaternions given as scalars (``rotations.quat_mul``)."""
     return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
@@ -105,8 +119,8 @@ def _qmul(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
 def _log_rel(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     """``quat_to_axis_angle(quat_mul(a, quat_conjugate(b)))`` (axis * angle, rad, angle in [0, pi]).
 
-    Branch-free (every ``if`` is a select; :func:`_atan2_pos` and :func:`_atan_unit` written out), so that the goal
-    kernel's loop over a block of bodies vectorises; each lane computes exactly the expression of its branch."""
+    Branch-free (every ``if`` is a select; :func:`_atan2_pos_bf`), so that the goal kernel's loop over a block of
+    bodies vectorises; each lane computes exactly the expression of its branch."""
     w, x, y, z = _qmul(aw, ax, ay, az, bw, -bx, -by, -bz)
     neg = w < _F0
     w = -w if neg else w
@@ -114,14 +128,7 @@ def _log_rel(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     y = -y if neg else y
     z = -z if neg else z
     vn = math.sqrt(x * x + y * y + z * z)
-    le = vn <= w  # atan2(vn, w) for w >= 0: atan(vn / w), or pi / 2 - atan(w / vn)
-    t = vn / w if le else w / vn
-    big = t > _TAN_PI_8
-    u = (t - _F1) / (t + _F1)
-    t = u if big else t
-    zz = t * t
-    at = (_PI_4 if big else _F0) + ((((_A0 * zz + _A1) * zz + _A2) * zz + _A3) * zz * t + t)
-    ang = at if le else _PI_2 - at
+    ang = _atan2_pos_bf(vn, w)  # w >= 0
     s = _F2 / max(w, _EPS_W) if vn < _EPS_VN else _F2 * ang / vn
     return x * s, y * s, z * s
 
@@ -223,6 +230,18 @@ def _finite_row(fr, count):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
+def _copy_revealed(fr, mr, b, human, interaction, o_int):  # pragma: no cover - compiled
+    """Copy body ``b``'s human residual (12 values) and interaction residual (5, from column ``o_int``) of the full
+    token row ``fr`` into the masked row ``mr`` where revealed (float32 values or bfloat16 bits alike)."""
+    if human:
+        for q in range(12 * b, 12 * b + 12):
+            mr[q] = fr[q]
+    if interaction:
+        for q in range(o_int + 5 * b, o_int + 5 * b + 5):
+            mr[q] = fr[q]
+
+
+@numba.njit(inline="always")
 def _masked_row(fr, mr, mh, mi, mo, nb):  # pragma: no cover - compiled
     """The masked token ``mr`` from the full token ``fr`` (one (env, goal)): ``fr * mask`` per feature, masks
     ``mh`` / ``mi`` (B,) / ``mo`` bool.  A finite row (always, short of a NaN / inf state) is zero-filled and only
@@ -242,12 +261,7 @@ def _masked_row(fr, mr, mh, mi, mo, nb):  # pragma: no cover - compiled
             for q in range(o_int + 5 * b, o_int + 5 * b + 5):
                 mr[q] = fr[q] * i
         else:
-            if mh[b]:
-                for q in range(12 * b, 12 * b + 12):
-                    mr[q] = fr[q]
-            if mi[b]:
-                for q in range(o_int + 5 * b, o_int + 5 * b + 5):
-                    mr[q] = fr[q]
+            _copy_revealed(fr, mr, b, mh[b], mi[b], o_int)
         mr[o_mh + b], mr[o_mi + b] = m, i
     m = _F1 if mo else _F0
     if not ok or mo:
@@ -275,12 +289,7 @@ def _masked_row16(fr, mr, mh, mi, mo, nb):  # pragma: no cover - compiled
     for q in range(o_mh):
         mr[q] = z
     for b in range(nb):
-        if mh[b]:
-            for q in range(12 * b, 12 * b + 12):
-                mr[q] = fr[q]
-        if mi[b]:
-            for q in range(o_int + 5 * b, o_int + 5 * b + 5):
-                mr[q] = fr[q]
+        _copy_revealed(fr, mr, b, mh[b], mi[b], o_int)
         mr[o_mh + b] = _BF16_ONE if mh[b] else z
         mr[o_mi + b] = _BF16_ONE if mi[b] else z
     if mo:

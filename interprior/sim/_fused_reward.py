@@ -18,19 +18,13 @@ import numba
 import numpy as np
 
 from interprior.sim._fused_numba import (
-    _A0,
-    _A1,
-    _A2,
-    _A3,
     _F0,
     _F1,
     _F2,
-    _PI_2,
-    _PI_4,
     _STATE,
     _STATE_C,
-    _TAN_PI_8,
     _atan2_pos,
+    _atan2_pos_bf,
     _qmul,
 )
 
@@ -64,20 +58,12 @@ def _angle_between(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compil
 @numba.njit(inline="always")
 def _angle_between_bf(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     """:func:`_angle_between` branch-free (every ``if`` a select, each lane computing exactly its branch's
-    expression, as ``_fused_numba._log_rel``): the same bits, and a loop over bodies of it vectorises."""
+    expression, :func:`_fused_numba._atan2_pos_bf`): the same bits, and a loop over bodies of it vectorises."""
     w, x, y, z = _qmul(aw, -ax, -ay, -az, bw, bx, by, bz)
     vn = math.sqrt(x * x + y * y + z * z)
     w = abs(w)
     zero = (vn == _F0) & (w == _F0)
-    le = vn <= w  # _atan2_pos(vn, w)
-    t = vn / w if le else w / vn
-    big = t > _TAN_PI_8
-    u = (t - _F1) / (t + _F1)
-    t = u if big else t
-    zz = t * t
-    at = (_PI_4 if big else _F0) + ((((_A0 * zz + _A1) * zz + _A2) * zz + _A3) * zz * t + t)
-    ang = at if le else _PI_2 - at
-    return _F0 if zero else _F2 * ang
+    return _F0 if zero else _F2 * _atan2_pos_bf(vn, w)
 
 
 @numba.njit(_TRACK_SIGS, cache=True, fastmath=False, nogil=True, error_model="numpy")
