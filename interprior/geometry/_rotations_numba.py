@@ -178,6 +178,41 @@ def axis_angle_to_euler_xyz(aa: np.ndarray) -> np.ndarray:
 # rows, and the rare gimbal-locked rotations are redone by the scalar formula.  Same formulas as
 # ``axis_angle_to_euler_xyz_kernel``; only libm vs numpy's asin/atan2 differ (a few float64 ulp).
 @numba.njit(cache=True, fastmath=False, nogil=True)
+def smpl_half_angle_kernel(pose, idx, perm, half):  # pragma: no cover - compiled
+    """Half rotation angles (T * K,) rad of joints ``idx`` of ``pose`` (T, J, 3) (row n = t * K + k): the argument of
+    the exp map's sin/cos, which then run as numpy ufuncs (libm's scalar sin + cos were ~20 of the ~28 ns per
+    rotation of :func:`smpl_euler_args_kernel` on the Xeon; numpy's SIMD loops take ~1 ns each)."""
+    T, K = pose.shape[0], idx.shape[0]
+    p0, p1, p2 = perm[0], perm[1], perm[2]
+    for t in range(T):
+        for kk in range(K):
+            j = idx[kk]
+            ax, ay, az = pose[t, j, p0], pose[t, j, p1], pose[t, j, p2]
+            half[t * K + kk] = 0.5 * math.sqrt(ax * ax + ay * ay + az * az)
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def smpl_euler_args_sc_kernel(pose, idx, perm, half, sin_half, cos_half, args):  # pragma: no cover - compiled
+    """:func:`smpl_euler_args_kernel` with the exp map's ``sin`` / ``cos`` of ``half`` given (numpy's, a few ulp from
+    libm's): the same formulas otherwise."""
+    T, K = pose.shape[0], idx.shape[0]
+    p0, p1, p2 = perm[0], perm[1], perm[2]
+    for t in range(T):
+        for kk in range(K):
+            j = idx[kk]
+            n = t * K + kk
+            h = half[n]
+            k = 0.5 * (sin_half[n] / h if h != 0.0 else 1.0)
+            w, x, y, z = cos_half[n], pose[t, j, p0] * k, pose[t, j, p1] * k, pose[t, j, p2] * k
+            s = 2.0 * (x * z + w * y)
+            args[0, n] = min(1.0, max(-1.0, s))
+            args[1, n] = 2.0 * (w * x - y * z)
+            args[2, n] = 1.0 - 2.0 * (x * x + y * y)
+            args[3, n] = 2.0 * (w * z - x * y)
+            args[4, n] = 1.0 - 2.0 * (y * y + z * z)
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
 def smpl_euler_args_kernel(pose, idx, perm, args):  # pragma: no cover - compiled
     """For SMPL axis-angles ``pose`` (T, J, 3) rad: the rotation of joint ``idx[k]`` with its components taken in
     ``perm`` order (``(2, 0, 1)``: y-up -> z-up), as the clipped ``asin`` argument and the two ``atan2`` argument
@@ -237,12 +272,16 @@ def smpl_to_euler_xyz(pose: np.ndarray, idx: np.ndarray, perm=(2, 0, 1), dtype=n
     out = np.empty((T * K, 3), dtype=dtype)
     step = max(1, EULER_BLOCK // max(K, 1))  # frames per block
     nmax = min(T, step) * K
-    args, ang = np.empty((5, nmax)), np.empty((3, nmax))
+    args, ang, sc = np.empty((5, nmax)), np.empty((3, nmax)), np.empty((3, nmax))
     for t0 in range(0, T, step):
         t1 = min(T, t0 + step)
         n = (t1 - t0) * K
         a, g = args[:, :n], ang[:, :n]
-        smpl_euler_args_kernel(pose[t0:t1], idx, perm, a)
+        half, sh, ch = sc[0, :n], sc[1, :n], sc[2, :n]
+        smpl_half_angle_kernel(pose[t0:t1], idx, perm, half)
+        np.sin(half, out=sh)
+        np.cos(half, out=ch)
+        smpl_euler_args_sc_kernel(pose[t0:t1], idx, perm, half, sh, ch, a)
         np.arctan2(a[1], a[2], out=g[0])
         np.arcsin(a[0], out=g[1])
         np.arctan2(a[3], a[4], out=g[2])
