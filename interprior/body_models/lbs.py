@@ -26,6 +26,8 @@ Pose-corrective precision (``corrective_precision``). Measured on one core of th
   offset — 40 µm max on the synthetic SMPL-X (correctives up to 1 cm, every joint at 0.4 rad std), and with
   posedirs scaled to 3 cm correctives (bent knees/elbows of the real models) 0.12 mm max, 99.9 % of vertices
   < 0.06 mm. The rigid part of LBS stays float32. Use ``"fp32"`` where 0.1 mm matters.
+  On an AMX CPU (Intel Xeon VM, 2026-12-13) oneDNN runs the same ``torch.mm`` on the AMX tiles: ~26-33 µs per
+  frame, so full-pose SMPL-X vertices reach 9.4-10.9k frames/s on one core (docs/body_models.md).
 * ``"auto"`` (default) — ``"bf16"`` where the CPU reports native bfloat16 dot products (avx512_bf16 or AMX), else
   ``"fp32"`` (not measured on such CPUs: there oneDNN has no native bf16 kernel to gain from). The torch (CUDA)
   path is always float32.
