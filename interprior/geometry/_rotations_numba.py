@@ -173,15 +173,16 @@ def axis_angle_to_euler_xyz(aa: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- SMPL axis-angles -> hinge angles
 # numba's scalar ``math.asin``/``math.atan2`` call libm once per value (~15-25 ns); numpy's SIMD loops for
-# float64 ``arcsin``/``arctan2`` (SVML on AVX-512 CPUs) are ~10x faster.  So the exp map and the arguments of the three
-# inverse trig functions are formed in one compiled pass, the inverse functions run as numpy ufuncs on contiguous
-# rows, and the rare gimbal-locked rotations are redone by the scalar formula.  Same formulas as
-# ``axis_angle_to_euler_xyz_kernel``; only libm vs numpy's asin/atan2 differ (a few float64 ulp).
+# float64 ``arcsin``/``arctan2`` (SVML on AVX-512 CPUs) are ~10x faster, and numpy's ``sin``/``cos`` ~2x.  So one
+# compiled pass forms the exp map's half angles, numpy takes their sin and cos, a second pass forms the arguments of
+# the three inverse trig functions, those run as numpy ufuncs on contiguous rows, and the rare gimbal-locked
+# rotations are redone by the scalar formula.  Same formulas as ``axis_angle_to_euler_xyz_kernel``; only libm vs
+# numpy's sin/cos/asin/atan2 differ (a few float64 ulp).
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def smpl_half_angle_kernel(pose, idx, perm, half):  # pragma: no cover - compiled
     """Half rotation angles (T * K,) rad of joints ``idx`` of ``pose`` (T, J, 3) (row n = t * K + k): the argument of
-    the exp map's sin/cos, which then run as numpy ufuncs (libm's scalar sin + cos were ~20 of the ~28 ns per
-    rotation of :func:`smpl_euler_args_kernel` on the Xeon; numpy's SIMD loops take ~1 ns each)."""
+    the exp map's sin/cos, which then run as numpy ufuncs (in one compiled pass, libm's scalar sin + cos were ~18
+    of the ~28 ns per rotation on this session's Xeon VM; numpy's loops take ~5 ns for both)."""
     T, K = pose.shape[0], idx.shape[0]
     p0, p1, p2 = perm[0], perm[1], perm[2]
     for t in range(T):
@@ -192,9 +193,12 @@ def smpl_half_angle_kernel(pose, idx, perm, half):  # pragma: no cover - compile
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
-def smpl_euler_args_sc_kernel(pose, idx, perm, half, sin_half, cos_half, args):  # pragma: no cover - compiled
-    """:func:`smpl_euler_args_kernel` with the exp map's ``sin`` / ``cos`` of ``half`` given (numpy's, a few ulp from
-    libm's): the same formulas otherwise."""
+def smpl_euler_args_kernel(pose, idx, perm, half, sin_half, cos_half, args):  # pragma: no cover - compiled
+    """For SMPL axis-angles ``pose`` (T, J, 3) rad: the rotation of joint ``idx[k]`` with its components taken in
+    ``perm`` order (``(2, 0, 1)``: y-up -> z-up), as the clipped ``asin`` argument and the two ``atan2`` argument
+    pairs of the intrinsic XYZ Euler angles, into ``args`` (5, T * K) (row n = t * K + k).  The exp map's
+    ``sin_half`` / ``cos_half`` of the half angles ``half`` (T * K,) are given (numpy's: a few float64 ulp from
+    libm's)."""
     T, K = pose.shape[0], idx.shape[0]
     p0, p1, p2 = perm[0], perm[1], perm[2]
     for t in range(T):
@@ -204,26 +208,6 @@ def smpl_euler_args_sc_kernel(pose, idx, perm, half, sin_half, cos_half, args): 
             h = half[n]
             k = 0.5 * (sin_half[n] / h if h != 0.0 else 1.0)
             w, x, y, z = cos_half[n], pose[t, j, p0] * k, pose[t, j, p1] * k, pose[t, j, p2] * k
-            s = 2.0 * (x * z + w * y)
-            args[0, n] = min(1.0, max(-1.0, s))
-            args[1, n] = 2.0 * (w * x - y * z)
-            args[2, n] = 1.0 - 2.0 * (x * x + y * y)
-            args[3, n] = 2.0 * (w * z - x * y)
-            args[4, n] = 1.0 - 2.0 * (y * y + z * z)
-
-
-@numba.njit(cache=True, fastmath=False, nogil=True)
-def smpl_euler_args_kernel(pose, idx, perm, args):  # pragma: no cover - compiled
-    """For SMPL axis-angles ``pose`` (T, J, 3) rad: the rotation of joint ``idx[k]`` with its components taken in
-    ``perm`` order (``(2, 0, 1)``: y-up -> z-up), as the clipped ``asin`` argument and the two ``atan2`` argument
-    pairs of the intrinsic XYZ Euler angles, into ``args`` (5, T * K) (row n = t * K + k)."""
-    T, K = pose.shape[0], idx.shape[0]
-    p0, p1, p2 = perm[0], perm[1], perm[2]
-    for t in range(T):
-        for kk in range(K):
-            j = idx[kk]
-            w, x, y, z = _exp_quat(pose[t, j, p0], pose[t, j, p1], pose[t, j, p2])
-            n = t * K + kk
             s = 2.0 * (x * z + w * y)
             args[0, n] = min(1.0, max(-1.0, s))
             args[1, n] = 2.0 * (w * x - y * z)
@@ -281,7 +265,7 @@ def smpl_to_euler_xyz(pose: np.ndarray, idx: np.ndarray, perm=(2, 0, 1), dtype=n
         smpl_half_angle_kernel(pose[t0:t1], idx, perm, half)
         np.sin(half, out=sh)
         np.cos(half, out=ch)
-        smpl_euler_args_sc_kernel(pose[t0:t1], idx, perm, half, sh, ch, a)
+        smpl_euler_args_kernel(pose[t0:t1], idx, perm, half, sh, ch, a)
         np.arctan2(a[1], a[2], out=g[0])
         np.arcsin(a[0], out=g[1])
         np.arctan2(a[3], a[4], out=g[2])
