@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
-#: A quick-look run: small networks and few envs so a minute on 2 cores gives a dozen PPO iterations.
+#: A quick-look run: small networks and few envs so a minute on 2 cores gives ~70 PPO iterations, with the CPU
+#: acceptance run's humanoid recipe (benchmarks/bench_train_expert.py, docs/training.md): residual actions around the
+#: reference and a learned std from 0.1.  The paper's absolute targets with the fixed std fall within ~5 steps for
+#: the first thousands of iterations (r_track ~0.03 over the demo's minute, against ~0.2 with residual actions).
 DEMO_OVERRIDES = {"num_envs": 32, "max_iterations": 400, "max_minutes": 1.0, "save_interval": 10,
+                  "action_mode": "residual",
                   "network": {"actor_hidden": [256, 256], "critic_hidden": [256, 256]},
-                  "ppo": {"horizon": 16, "learning_rate": 1e-4, "num_learning_epochs": 3}}
+                  "ppo": {"horizon": 16, "learning_rate": 5e-5, "num_learning_epochs": 3, "init_std": 0.1,
+                          "learn_std": True}}
 
 
 def stage_expert(ctx) -> str:
@@ -21,5 +26,8 @@ def stage_expert(ctx) -> str:
     ctx.artifacts["expert_curves"] = png
     first, last = summary["first"], summary["last"]
     ctx.results["expert"] = {k: summary[k] for k in ("iterations", "env_steps")}
-    return (f"{summary['iterations']} PPO iterations, {summary['env_steps']:,} env-steps; r_track "
-            f"{first.get('track', float('nan')):.3f} -> {last.get('track', float('nan')):.3f}; curves -> {png}")
+    nan = float("nan")
+    # episode length is the quick-look signal: r_track per step falls as episodes reach later, harder frames
+    return (f"{summary['iterations']} PPO iterations, {summary['env_steps']:,} env-steps; episode length "
+            f"{first.get('episode_length', nan):.1f} -> {last.get('episode_length', nan):.1f} steps, r_track per step "
+            f"{first.get('track', nan):.3f} -> {last.get('track', nan):.3f}; curves -> {png}")
