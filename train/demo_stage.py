@@ -4,8 +4,8 @@ from __future__ import annotations
 
 #: A quick-look run: small networks and few envs so a minute on 2 cores gives ~70 PPO iterations, with the CPU
 #: acceptance run's humanoid recipe (benchmarks/bench_train_expert.py, docs/training.md): residual actions around the
-#: reference and a learned std from 0.1.  The paper's absolute targets with the fixed std fall within ~5 steps for
-#: the first thousands of iterations (r_track ~0.03 over the demo's minute, against ~0.2 with residual actions).
+#: reference and a learned std from 0.1.  With the paper's absolute targets and fixed std the humanoid fell within ~5
+#: steps over the whole minute (r_track ~0.03 per step, against ~0.15-0.24 with residual actions; measured here).
 DEMO_OVERRIDES = {"num_envs": 32, "max_iterations": 400, "max_minutes": 1.0, "save_interval": 10,
                   "action_mode": "residual",
                   "network": {"actor_hidden": [256, 256], "critic_hidden": [256, 256]},

@@ -182,7 +182,7 @@ def axis_angle_to_euler_xyz(aa: np.ndarray) -> np.ndarray:
 def smpl_half_angle_kernel(pose, idx, perm, half):  # pragma: no cover - compiled
     """Half rotation angles (T * K,) rad of joints ``idx`` of ``pose`` (T, J, 3) (row n = t * K + k): the argument of
     the exp map's sin/cos, which then run as numpy ufuncs (in one compiled pass, libm's scalar sin + cos were ~18
-    of the ~28 ns per rotation on this session's Xeon VM; numpy's loops take ~5 ns for both)."""
+    of the ~28 ns per rotation on this session's Xeon VM; numpy's loops take ~9 ns for both)."""
     T, K = pose.shape[0], idx.shape[0]
     p0, p1, p2 = perm[0], perm[1], perm[2]
     for t in range(T):
