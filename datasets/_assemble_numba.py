@@ -98,19 +98,25 @@ def object_track(pos: np.ndarray, quat: np.ndarray, fps: float) -> tuple[np.ndar
     return pos.astype(np.float32), q.astype(np.float32), lin.astype(np.float32), ang.astype(np.float32)
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def quat_rotate(w, ux, uy, uz, vx, vy, vz):  # pragma: no cover - compiled
+    """``rotations.quat_rotate`` of v by (w, u) in its numpy order: ``t = 2 (u x v)``, ``(v + w t) + u x t``
+    (float64: the same bits as the numpy expression)."""
+    tx = 2.0 * (uy * vz - uz * vy)
+    ty = 2.0 * (uz * vx - ux * vz)
+    tz = 2.0 * (ux * vy - uy * vx)
+    return ((vx + w * tx) + (uy * tz - uz * ty), (vy + w * ty) + (uz * tx - ux * tz),
+            (vz + w * tz) + (ux * ty - uy * tx))
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def _rotate_offset_kernel(pos, quat, c, out):  # pragma: no cover - compiled
-    """``out[t] = pos[t] + quat_rotate(quat[t], c)`` with ``quat_rotate``'s order: ``t = 2 (u x c)``,
-    ``(c + w t) + u x t``."""
-    cx, cy, cz = c[0], c[1], c[2]
+    """``out[t] = pos[t] + quat_rotate(quat[t], c)``."""
     for i in range(pos.shape[0]):
-        w, ux, uy, uz = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
-        tx = 2.0 * (uy * cz - uz * cy)
-        ty = 2.0 * (uz * cx - ux * cz)
-        tz = 2.0 * (ux * cy - uy * cx)
-        out[i, 0] = pos[i, 0] + ((cx + w * tx) + (uy * tz - uz * ty))
-        out[i, 1] = pos[i, 1] + ((cy + w * ty) + (uz * tx - ux * tz))
-        out[i, 2] = pos[i, 2] + ((cz + w * tz) + (ux * ty - uy * tx))
+        rx, ry, rz = quat_rotate(quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3], c[0], c[1], c[2])
+        out[i, 0] = pos[i, 0] + rx
+        out[i, 1] = pos[i, 1] + ry
+        out[i, 2] = pos[i, 2] + rz
 
 
 def rotate_offset(pos: np.ndarray, quat: np.ndarray, c: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ import math
 import numba
 import numpy as np
 
+from ._assemble_numba import quat_rotate
 from .intermimic_layout import (
     BODY_POS_START,
     BODY_ROT_START,
@@ -213,16 +214,6 @@ def split(a: np.ndarray, skip: int, fingers: np.ndarray, wrists: np.ndarray, par
     return out
 
 
-@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
-def _rotate(w, ux, uy, uz, vx, vy, vz):  # pragma: no cover - compiled
-    """``rotations.quat_rotate`` of v by (w, u) in its numpy order: ``t = 2 (u x v)``, ``(v + w t) + u x t``."""
-    tx = 2.0 * (uy * vz - uz * vy)
-    ty = 2.0 * (uz * vx - ux * vz)
-    tz = 2.0 * (ux * vy - uy * vx)
-    return ((vx + w * tx) + (uy * tz - uz * ty), (vy + w * ty) + (uz * tx - ux * tz),
-            (vz + w * tz) + (ux * ty - uy * tx))
-
-
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def repair_fingers_kernel(body_pos, body_quat, src, mirror, mirror_parent, lost, lost_parent,
                           fixed):  # pragma: no cover - compiled
@@ -242,8 +233,8 @@ def repair_fingers_kernel(body_pos, body_quat, src, mirror, mirror_parent, lost,
         for j in range(J):
             p, c = mirror_parent[j], mirror[j]
             q = body_quat[t, p]
-            r = _rotate(q[0], -q[1], -q[2], -q[3], fixed[t, c, 0] - fixed[t, p, 0], fixed[t, c, 1] - fixed[t, p, 1],
-                        fixed[t, c, 2] - fixed[t, p, 2])  # quat_rotate_inverse: the conjugate's vector part
+            r = quat_rotate(q[0], -q[1], -q[2], -q[3], fixed[t, c, 0] - fixed[t, p, 0], fixed[t, c, 1] - fixed[t, p, 1],
+                            fixed[t, c, 2] - fixed[t, p, 2])  # quat_rotate_inverse: the conjugate's vector part
             for k in range(3):
                 off[j, k] = r[k] if t == 0 else off[j, k] + r[k]
     for j in range(J):
@@ -254,6 +245,6 @@ def repair_fingers_kernel(body_pos, body_quat, src, mirror, mirror_parent, lost,
         for j in range(lost.shape[0]):
             p = lost_parent[j]
             q = body_quat[t, p]
-            r = _rotate(q[0], q[1], q[2], q[3], off[j, 0], off[j, 1], off[j, 2])
+            r = quat_rotate(q[0], q[1], q[2], q[3], off[j, 0], off[j, 1], off[j, 2])
             for k in range(3):
                 fixed[t, lost[j], k] = fixed[t, p, k] + r[k]

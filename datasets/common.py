@@ -126,11 +126,15 @@ def sha256_file(path: str | Path) -> str:
     return _sha256_cached(str(path), st.st_mtime_ns, st.st_size)
 
 
+def combine_sha256(digests: list[str]) -> str:
+    """The provenance hash of several files from their SHA-256 hex digests (in order): the digest itself for one
+    file, else the SHA-256 of the concatenated digests."""
+    return digests[0] if len(digests) == 1 else hashlib.sha256("".join(digests).encode()).hexdigest()
+
+
 def sha256_files(paths: list[str | Path]) -> str:
-    """One hash over several source files (in the given order)."""
-    if len(paths) == 1:
-        return sha256_file(paths[0])
-    return hashlib.sha256("".join(sha256_file(p) for p in paths).encode()).hexdigest()
+    """One hash over several source files (in the given order): :func:`combine_sha256` of their digests."""
+    return combine_sha256([sha256_file(p) for p in paths])
 
 
 def load_npz(path: str | Path, keys: Collection[str] | None = None) -> dict[str, np.ndarray]:

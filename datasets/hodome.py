@@ -37,6 +37,7 @@ from .common import (
     SourceItem,
     as_array,
     canonical_object,
+    combine_sha256,
     lerp_at,
     load_mesh,
     load_npz,
@@ -108,7 +109,7 @@ def _frames(folder: Path) -> list[tuple[int, str]]:
 
 def _read_all(files: list[tuple[int, str]], digests: list[str]) -> dict[int, bytes]:
     """Each file's bytes, read once: its SHA-256 (appended to ``digests``, the per-file digests that
-    ``common.sha256_files`` combines) and its JSON both come from them."""
+    ``common.combine_sha256`` combines, as ``sha256_files``) and its JSON both come from them."""
     data = {}
     for fr, path in files:
         try:
@@ -159,8 +160,7 @@ def _legacy_arrays(seq_dir: Path) -> tuple[dict, str]:
         if len(lens) != 1:
             raise InputError(seq_dir, k, f"per-frame lengths differ: {sorted(lens)}")
         out[k] = np.stack(v)
-    sha = digests[0] if len(digests) == 1 else hashlib.sha256("".join(digests).encode()).hexdigest()
-    return out, sha
+    return out, combine_sha256(digests)
 
 
 def _source_rows(seconds: np.ndarray):

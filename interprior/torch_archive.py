@@ -1,7 +1,7 @@
 """One dense tensor out of a ``torch.save`` zip archive, read without unpickling anything.
 
-InterMimic's reference files are ``torch.save`` archives of a single (T, 591) float32 tensor.  ``torch.load(...,
-weights_only=True)`` spends its time in Python: its restricted unpickler, archive reader and tensor rebuild.
+InterMimic's reference files are ``torch.save`` archives of a single (T, 591) float32 tensor.  The restricted
+``torch.load(f, weights_only=True)`` spends its time in Python: its restricted unpickler, archive reader and tensor rebuild.
 :func:`read_single_tensor` reads such an archive with the standard library instead: the zip directory
 (``zipfile``; members sliced from the bytes, without ``zipfile``'s CRC pass, which alone took longer than
 ``torch.load``), the ``data.pkl`` opcodes *listed* by ``pickletools.genops`` (nothing is resolved or called) and
